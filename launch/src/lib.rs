@@ -1,0 +1,5 @@
+//! The `hrc` tool's logic; `src/main.rs` is only the command-line wiring.
+#![forbid(unsafe_code)]
+
+pub mod atomic_file;
+pub mod plan;

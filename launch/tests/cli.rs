@@ -1,0 +1,101 @@
+//! The `hrc plan` command as a user runs it.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn hrc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hrc"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("hrc-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn default_plan_writes_the_figure6_trajectory() {
+    let out = tmp("default.csv");
+    let st = hrc().args(["plan", "--out"]).arg(&out).status().unwrap();
+    assert!(st.success());
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines.next().unwrap().starts_with("t,x,y,z,alpha,state"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').take(6).map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.len() > 5000);
+    let last = rows.last().unwrap();
+    // Ends on the goal, the last control point of the Figure 6 task.
+    assert!(
+        (last[1] - 0.40).abs() < 1e-6
+            && (last[2] - 0.30).abs() < 1e-6
+            && (last[3] - 0.30).abs() < 1e-6
+    );
+    assert!(
+        rows.iter().all(|r| r[4] == 1.0),
+        "no obstacle: full speed throughout"
+    );
+}
+
+#[test]
+fn an_obstacle_on_the_command_line_slows_the_robot() {
+    let out = tmp("obstacle.csv");
+    let st = hrc()
+        .args(["plan", "--xi", "0", "--obstacle", "0.55,0.0,0.40", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let min_alpha = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(4).unwrap().parse::<f64>().unwrap())
+        .fold(1.0, f64::min);
+    assert!(min_alpha < 0.5, "{min_alpha}");
+}
+
+#[test]
+fn bad_task_files_fail_naming_the_field_and_write_nothing() {
+    let cases = [
+        (
+            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0]]\n",
+            "task.control_points",
+        ),
+        (
+            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]\n[planner]\nxi = 2.0\n",
+            "planner.xi",
+        ),
+        (
+            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]\n[planner.interior]\nm = 5\nb = 60\nk = -1\n",
+            "planner.interior.k",
+        ),
+        ("[task]\npass_tme_s = 2\n", "pass_tme_s"),
+        (
+            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]\n[obstacle]\nfrom = [0, 0, 0]\nsigma_m = -1\n",
+            "obstacle.sigma_m",
+        ),
+    ];
+    for (i, (text, field)) in cases.iter().enumerate() {
+        let task = tmp(&format!("bad{i}.toml"));
+        std::fs::write(&task, text).unwrap();
+        let out = tmp(&format!("bad{i}.csv"));
+        let o = hrc()
+            .args(["plan", "--task"])
+            .arg(&task)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "case {i} should fail");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(field),
+            "case {i}: `{err}` does not name {field}"
+        );
+        assert!(!out.exists(), "case {i}: nothing may be written");
+    }
+    let o = hrc().args(["plan", "--obstacle", "1,2"]).output().unwrap();
+    assert!(!o.status.success());
+}

@@ -1,0 +1,71 @@
+//! `cargo bench -p planner --bench planner_step`
+//!
+//! * `planner_step/n7_obs1`: the paper's set-up (N = 7, one obstacle point). Target ≤ 2 µs.
+//! * `planner_step/n64_obs8`: N = 64 with 8 obstacle points. Target ≤ 40 µs.
+//! * `scaling/*`: N ∈ {8, 16, 32, 64} × obstacle points ∈ {1, 8}, to check linear scaling.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use nalgebra::{Matrix3, Vector3};
+use planner::{ObstaclePoint, Planner, PlannerConfig, RobotInput, TaskConfig};
+
+fn task(n: usize) -> TaskConfig {
+    let mut t = TaskConfig::figure6();
+    if n != 7 {
+        let pts = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::PI * i as f64 / (n - 1) as f64;
+                [0.3 + 0.25 * a.sin(), -0.3 * a.cos(), 0.3]
+            })
+            .collect();
+        t.control_points = Some(pts);
+    }
+    // Long passes so that the robot keeps moving (and repeats) during the measurement.
+    t.pass_time_s = 20.0;
+    t.passes = u32::MAX;
+    t
+}
+
+fn obstacles(k: usize) -> Vec<ObstaclePoint> {
+    // The current estimate and predictions ahead, all near the path (every step exercises the
+    // repulsion, the transitions and the behind test).
+    (0..k)
+        .map(|j| ObstaclePoint {
+            mean: Vector3::new(0.52 + 0.01 * j as f64, -0.05 + 0.02 * j as f64, 0.36),
+            cov: Matrix3::identity() * (1e-4 * (1.0 + j as f64)),
+        })
+        .collect()
+}
+
+fn bench_one(c: &mut Criterion, group: &str, n: usize, k: usize) {
+    let mut p = Planner::new(PlannerConfig::default(), task(n)).unwrap();
+    let obs = obstacles(k);
+    let robot = RobotInput::default();
+    for _ in 0..1000 {
+        p.step(&obs, &robot, 1e-3).unwrap();
+    }
+    let mut g = c.benchmark_group(group);
+    g.bench_function(BenchmarkId::from_parameter(format!("n{n}_obs{k}")), |b| {
+        b.iter(|| {
+            black_box(p.step(black_box(&obs), &robot, 1e-3).unwrap().alpha);
+        })
+    });
+    g.finish();
+}
+
+fn planner_step(c: &mut Criterion) {
+    bench_one(c, "planner_step", 7, 1);
+    bench_one(c, "planner_step", 64, 8);
+}
+
+fn scaling(c: &mut Criterion) {
+    for n in [8, 16, 32, 64] {
+        for k in [1, 8] {
+            bench_one(c, "scaling", n, k);
+        }
+    }
+}
+
+criterion_group!(benches, planner_step, scaling);
+criterion_main!(benches);

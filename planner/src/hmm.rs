@@ -1,0 +1,198 @@
+//! Left–right hidden Markov model and the speed scale — paper eq. (3), (8), (9).
+//!
+//! States `h_1..h_N` are the control points taken in travel order. The transition matrix is
+//! left–right: only `a_ii` and `a_{i,i+1}` are non-zero, `a_ii = 1 − a_{i,i+1}`, rows sum to one,
+//! `pi_1 = 1`, and the last state is absorbing (`a_NN = 1`).
+//!
+//! From the obstacle estimate (eq. 8):
+//! `a_{i,i+1} = phi(D_M(mu_obs; mu_i, Sigma_i + Sigma_obs))`,
+//! `phi(D) = 1 / (1 + exp(−slope (D − gamma)))`.
+//!
+//! **Sign deviation:** the paper prints `exp(−(D_M + gamma))`, but its text says a positive
+//! `gamma` shifts the sigmoid right so that the probability falls to zero near the obstacle;
+//! with `gamma = 10` the printed form never drops below 0.99995. We implement the shifted form.
+//!
+//! The speed scale (eq. 9) is `alpha_hat = a_{i,i+1}` for the state `i` the robot is in. We take
+//! the worst case over the robot's state and the next `lookahead` states, and we also use
+//! `phi(D_M)` of the last component as the "advance" probability of the absorbing last state
+//! (otherwise nothing could slow the robot on the final stretch to the goal).
+
+/// The shifted sigmoid `phi(D) = 1 / (1 + exp(−slope (D − gamma)))` of eq. (8).
+#[inline]
+pub fn phi(d: f64, gamma: f64, slope: f64) -> f64 {
+    1.0 / (1.0 + (-slope * (d - gamma)).exp())
+}
+
+/// A left–right HMM over `n` states with a forward filter (belief only moves forward).
+#[derive(Debug, Clone)]
+pub struct LeftRightHmm {
+    advance: Vec<f64>,
+    belief: Vec<f64>,
+    scratch: Vec<f64>,
+    state: usize,
+}
+
+impl LeftRightHmm {
+    /// `n` states, all advance probabilities 1, belief on the first state (`pi_1 = 1`).
+    pub fn new(n: usize) -> Self {
+        let mut h = Self {
+            advance: vec![1.0; n],
+            belief: vec![0.0; n],
+            scratch: vec![0.0; n],
+            state: 0,
+        };
+        h.reset();
+        h
+    }
+
+    /// Number of states.
+    pub fn len(&self) -> usize {
+        self.advance.len()
+    }
+
+    /// True when the model has no state.
+    pub fn is_empty(&self) -> bool {
+        self.advance.is_empty()
+    }
+
+    /// Back to `pi_1 = 1`.
+    pub fn reset(&mut self) {
+        self.belief.fill(0.0);
+        self.belief[0] = 1.0;
+        self.state = 0;
+    }
+
+    /// Advance probabilities `a_{i,i+1}` (for the last state, the "advance to done" probability
+    /// used by the speed scale; its matrix row stays `[.., 1]`).
+    pub fn advance(&self) -> &[f64] {
+        &self.advance
+    }
+
+    /// Mutable advance probabilities, for the planner to fill from eq. (8).
+    pub fn advance_mut(&mut self) -> &mut [f64] {
+        &mut self.advance
+    }
+
+    /// Row `i` of the transition matrix as `(a_ii, a_{i,i+1})`; the last row is `(1, 0)`.
+    pub fn row(&self, i: usize) -> (f64, f64) {
+        if i + 1 == self.len() {
+            (1.0, 0.0)
+        } else {
+            let a = self.advance[i].clamp(0.0, 1.0);
+            (1.0 - a, a)
+        }
+    }
+
+    /// The full transition matrix (diagnostics and tests; allocates).
+    pub fn matrix(&self) -> Vec<Vec<f64>> {
+        let n = self.len();
+        (0..n)
+            .map(|i| {
+                let mut row = vec![0.0; n];
+                let (stay, go) = self.row(i);
+                row[i] = stay;
+                if i + 1 < n {
+                    row[i + 1] = go;
+                }
+                row
+            })
+            .collect()
+    }
+
+    /// Current state (index in travel order); never decreases until [`Self::reset`].
+    pub fn state(&self) -> usize {
+        self.state
+    }
+
+    /// Set the state from the robot's phase; the state only moves forward.
+    pub fn set_state_from_phase(&mut self, k: usize) {
+        let k = k.min(self.len() - 1);
+        if k > self.state {
+            self.state = k;
+            self.belief.fill(0.0);
+            self.belief[k] = 1.0;
+        }
+    }
+
+    /// Forward filtering step with the given per-state log emission likelihoods and a fixed
+    /// progress transition probability `p_advance` (the robot's motion model, not the obstacle's
+    /// speed scale). Returns the new state: the most probable one, never behind the last.
+    pub fn filter(&mut self, log_emission: &[f64], p_advance: f64) -> usize {
+        let n = self.len();
+        debug_assert_eq!(log_emission.len(), n);
+        let max_le = log_emission
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let mut total = 0.0;
+        for (j, le) in log_emission.iter().enumerate() {
+            let stay = if j + 1 == n { 1.0 } else { 1.0 - p_advance };
+            let mut pred = self.belief[j] * stay;
+            if j > 0 {
+                pred += self.belief[j - 1] * p_advance;
+            }
+            let v = pred * (le - max_le).exp();
+            self.scratch[j] = v;
+            total += v;
+        }
+        if total > 0.0 && total.is_finite() {
+            for (b, s) in self.belief.iter_mut().zip(&self.scratch) {
+                *b = s / total;
+            }
+        }
+        // Left-right: no mass behind the current state.
+        let mut best = self.state;
+        for j in self.state..n {
+            if self.belief[j] > self.belief[best] {
+                best = j;
+            }
+        }
+        self.state = best;
+        self.state
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sigmoid_is_shifted_right_by_gamma() {
+        assert!((phi(10.0, 10.0, 1.0) - 0.5).abs() < 1e-15);
+        assert!(phi(0.0, 10.0, 1.0) < 5e-5);
+        assert!(phi(20.0, 10.0, 1.0) > 0.9999);
+        assert!((phi(5.0, 10.0, 1.0) - 0.006_692_850_924_284_856).abs() < 1e-15);
+    }
+
+    #[test]
+    fn rows_sum_to_one_and_are_left_right() {
+        let mut h = LeftRightHmm::new(5);
+        h.advance_mut().copy_from_slice(&[0.1, 0.5, 0.9, 0.0, 0.3]);
+        let m = h.matrix();
+        for (i, row) in m.iter().enumerate() {
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+            for (j, &v) in row.iter().enumerate() {
+                if j != i && j != i + 1 {
+                    assert_eq!(v, 0.0);
+                }
+            }
+        }
+        assert_eq!(m[4][4], 1.0);
+    }
+
+    #[test]
+    fn filter_follows_emissions_forward_only() {
+        let mut h = LeftRightHmm::new(4);
+        let peak =
+            |k: usize| -> Vec<f64> { (0..4).map(|j| if j == k { 0.0 } else { -50.0 }).collect() };
+        assert_eq!(h.filter(&peak(0), 0.2), 0);
+        assert_eq!(h.filter(&peak(1), 0.2), 1);
+        assert_eq!(h.filter(&peak(2), 0.2), 2);
+        // Evidence for an earlier state never moves the belief back.
+        assert_eq!(h.filter(&peak(0), 0.2), 2);
+        h.set_state_from_phase(1);
+        assert_eq!(h.state(), 2);
+        h.reset();
+        assert_eq!(h.state(), 0);
+    }
+}

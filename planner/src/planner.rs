@@ -1,0 +1,466 @@
+//! One planner step: eq. (4)–(10) in order.
+//!
+//! 1. Validate the inputs (a non-finite obstacle or robot input is refused and nothing changes).
+//! 2. Repulsive force on every displaced control point from the worst obstacle point (eq. 5).
+//! 3. Advance the control-point dynamics (eq. 6; stiffness from `xi`, eq. 10a).
+//! 4. Move the GMM components onto the displaced curve (eq. 7).
+//! 5. Robot state in the left–right HMM (from its phase, or by forward filtering, eq. 3).
+//! 6. Transition probabilities from the obstacle points ahead of the robot (eq. 8); obstacle
+//!    points behind the robot are ignored, so a passed hand never slows it.
+//! 7. `alpha_hat` = worst advance probability over the robot's state and the lookahead (eq. 9),
+//!    below `alpha_stop_below` a full stop, blended by `xi` (eq. 10b), and rate limited.
+//! 8. Advance the phase (eq. 9) and evaluate the deformed, time-scaled curve: position,
+//!    velocity and acceleration including the motion of the control points themselves.
+//!
+//! [`Planner::step`] works on buffers sized at construction and allocates nothing.
+
+use std::time::Instant;
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::PlannerError;
+use crate::bspline::{Basis, ORDER};
+use crate::config::{PlannerConfig, StateSource};
+use crate::dynamics::{ControlPointDynamics, MassSpringDamper};
+use crate::gmm::PathGmm;
+use crate::hmm::{LeftRightHmm, phi};
+use crate::repulsion::RepulsionSource;
+use crate::stats::{is_spd_semi, mahalanobis_sq_spd, spd_inverse};
+use crate::task::TaskConfig;
+use crate::timing::{Direction, Phase};
+use crate::xi::{blend_alpha, stiffness_scale};
+
+/// One obstacle point: the estimate `N(mean, cov)` now or predicted ahead.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstaclePoint {
+    /// Mean (m, robot base frame).
+    pub mean: Vector3<f64>,
+    /// Covariance (m²); symmetric positive semi-definite (the hand extent makes it definite).
+    pub cov: Matrix3<f64>,
+}
+
+/// What the planner knows of the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RobotInput {
+    /// Measured EE position (m); required by `state_source = "filter"`.
+    pub ee_position: Option<Vector3<f64>>,
+}
+
+/// The planner's output for one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Setpoint {
+    /// Planner time: the sum of all accepted `dt` (s).
+    pub time: f64,
+    /// Commanded EE position (m).
+    pub position: Vector3<f64>,
+    /// Commanded EE velocity (m/s).
+    pub velocity: Vector3<f64>,
+    /// Commanded EE acceleration (m/s²).
+    pub acceleration: Vector3<f64>,
+    /// Curve parameter `s`.
+    pub s: f64,
+    /// Progress of the current pass `u ∈ [0, 1]`.
+    pub progress: f64,
+    /// Current pass (0-based).
+    pub pass: u32,
+    /// All passes done.
+    pub done: bool,
+    /// Speed scale applied (after eq. 10b and rate limits).
+    pub alpha: f64,
+    /// Speed scale from the HMM before the blend (eq. 9).
+    pub alpha_hat: f64,
+    /// Control-point index of the robot's HMM state.
+    pub state: usize,
+    /// `a_{i,i+1}` for every control point `i` (eq. 8; 1 when no obstacle is ahead).
+    pub transitions: Vec<f64>,
+    /// Control-point displacements `d_i` (m).
+    pub displacements: Vec<Vector3<f64>>,
+    /// Obstacle points that were ahead of the robot (used by eq. 8).
+    pub obstacles_ahead: u32,
+    /// Obstacle points behind the robot (ignored by eq. 8).
+    pub obstacles_behind: u32,
+    /// Compute time of this step (ns).
+    pub compute_ns: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Prepared {
+    mean: Vector3<f64>,
+    cov: Matrix3<f64>,
+}
+
+/// The online planner.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    cfg: PlannerConfig,
+    task: TaskConfig,
+    basis: Basis,
+    nominal: Vec<Vector3<f64>>,
+    displaced: Vec<Vector3<f64>>,
+    dynamics: ControlPointDynamics,
+    gmm: PathGmm,
+    hmm: LeftRightHmm,
+    phase: Phase,
+    direction: Direction,
+    alpha: f64,
+    // Scratch, sized at construction.
+    forces: Vec<Vector3<f64>>,
+    sources: Vec<RepulsionSource>,
+    ahead: Vec<Prepared>,
+    log_emission: Vec<f64>,
+    out: Setpoint,
+}
+
+impl Planner {
+    /// A planner for `task` with `cfg` (both validated), the robot at the start of the first pass.
+    pub fn new(cfg: PlannerConfig, task: TaskConfig) -> Result<Self, PlannerError> {
+        cfg.validate()?;
+        let nominal = task.nominal_control_points()?;
+        let n = nominal.len();
+        let basis = Basis::clamped_uniform(n)?;
+        let scale = stiffness_scale(cfg.xi, cfg.max_stiffness_scale);
+        let params: Vec<MassSpringDamper> = (0..n)
+            .map(|i| {
+                let p = if i == 0 || i + 1 == n {
+                    cfg.ends
+                } else {
+                    cfg.interior
+                };
+                p.scaled(scale.unwrap_or(1.0))
+            })
+            .collect();
+        let dynamics = ControlPointDynamics::new(params, scale.is_none());
+        let gmm = PathGmm::new(&basis, &nominal, &cfg.gmm).ok_or_else(|| PlannerError::Config {
+            field: "gmm".into(),
+            reason: "component covariance is not positive definite".into(),
+        })?;
+        let phase = Phase::new(task.pass_time_s, task.time_law);
+        let cap = cfg.max_obstacle_points;
+        let start = basis.eval(&nominal, 0.0).p;
+        let out = Setpoint {
+            time: 0.0,
+            position: start,
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+            s: 0.0,
+            progress: 0.0,
+            pass: 0,
+            done: false,
+            alpha: 1.0,
+            alpha_hat: 1.0,
+            state: 0,
+            transitions: vec![1.0; n],
+            displacements: vec![Vector3::zeros(); n],
+            obstacles_ahead: 0,
+            obstacles_behind: 0,
+            compute_ns: 0,
+        };
+        Ok(Self {
+            hmm: LeftRightHmm::new(n),
+            displaced: nominal.clone(),
+            forces: vec![Vector3::zeros(); n],
+            sources: Vec::with_capacity(cap),
+            ahead: Vec::with_capacity(cap),
+            log_emission: vec![0.0; n],
+            cfg,
+            task,
+            basis,
+            nominal,
+            dynamics,
+            gmm,
+            phase,
+            direction: Direction::Forward,
+            alpha: 1.0,
+            out,
+        })
+    }
+
+    /// The configuration in force.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.cfg
+    }
+
+    /// The task.
+    pub fn task(&self) -> &TaskConfig {
+        &self.task
+    }
+
+    /// The B-spline basis.
+    pub fn basis(&self) -> &Basis {
+        &self.basis
+    }
+
+    /// Nominal control points.
+    pub fn nominal_control_points(&self) -> &[Vector3<f64>] {
+        &self.nominal
+    }
+
+    /// Displaced control points `p^(i) = p_i + d_i`.
+    pub fn displaced_control_points(&self) -> &[Vector3<f64>] {
+        &self.displaced
+    }
+
+    /// The GMM along the displaced path.
+    pub fn gmm(&self) -> &PathGmm {
+        &self.gmm
+    }
+
+    /// The HMM.
+    pub fn hmm(&self) -> &LeftRightHmm {
+        &self.hmm
+    }
+
+    /// The last accepted output (the "last safe output" after a refused input).
+    pub fn last(&self) -> &Setpoint {
+        &self.out
+    }
+
+    fn validate_inputs(
+        &self,
+        obstacles: &[ObstaclePoint],
+        robot: &RobotInput,
+        dt: f64,
+    ) -> Result<(), PlannerError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(PlannerError::InvalidDt { dt });
+        }
+        if obstacles.len() > self.cfg.max_obstacle_points {
+            return Err(PlannerError::TooManyObstacles {
+                got: obstacles.len(),
+                max: self.cfg.max_obstacle_points,
+            });
+        }
+        for (index, o) in obstacles.iter().enumerate() {
+            if !o.mean.iter().chain(o.cov.iter()).all(|v| v.is_finite()) {
+                return Err(PlannerError::NonFiniteObstacle { index });
+            }
+            if !is_spd_semi(&o.cov) {
+                return Err(PlannerError::ObstacleCovariance { index });
+            }
+        }
+        if let Some(p) = robot.ee_position
+            && !p.iter().all(|v| v.is_finite())
+        {
+            return Err(PlannerError::NonFiniteRobot);
+        }
+        if self.cfg.state_source == StateSource::Filter && robot.ee_position.is_none() {
+            return Err(PlannerError::MissingRobotPosition);
+        }
+        Ok(())
+    }
+
+    fn hand_cov(&self) -> Matrix3<f64> {
+        let s = self.cfg.repulsion.hand_sigma_m;
+        Matrix3::identity() * (s * s)
+    }
+
+    /// Progress coordinate of the obstacle: its projection on the polyline through the GMM
+    /// means in travel order, whose vertices sit at the Greville abscissae.
+    fn project_progress(&self, x: &Vector3<f64>) -> f64 {
+        let comps = self.gmm.components();
+        let grev = self.gmm.greville();
+        let n = comps.len();
+        let (mut best_d2, mut best_u) = (f64::INFINITY, 0.0);
+        for k in 0..n - 1 {
+            let a = comps[self.direction.point_of_state(k, n)].mean;
+            let b = comps[self.direction.point_of_state(k + 1, n)].mean;
+            let ab = b - a;
+            let len2 = ab.norm_squared();
+            let t = if len2 > 0.0 {
+                ((x - a).dot(&ab) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let d2 = (a + ab * t - x).norm_squared();
+            if d2 < best_d2 {
+                best_d2 = d2;
+                // Greville abscissae are symmetric, so grev[k] is also the progress of the
+                // k-th state of a backward pass.
+                best_u = grev[k] + t * (grev[k + 1] - grev[k]);
+            }
+        }
+        best_u
+    }
+
+    /// One planner step of length `dt` (s) with the obstacle points of this instant (the
+    /// current estimate and any predictions; empty when no hand is tracked).
+    pub fn step(
+        &mut self,
+        obstacles: &[ObstaclePoint],
+        robot: &RobotInput,
+        dt: f64,
+    ) -> Result<&Setpoint, PlannerError> {
+        let t0 = Instant::now();
+        self.validate_inputs(obstacles, robot, dt)?;
+        let n = self.nominal.len();
+        let hand = self.hand_cov();
+
+        // Eq. (5): repulsion from the worst obstacle point.
+        self.sources.clear();
+        for o in obstacles {
+            // PSD plus the hand extent is SPD; with a zero extent and a singular estimate fall
+            // back to a 1 mm deviation rather than dividing by zero.
+            let cov_inv = spd_inverse(&(o.cov + hand))
+                .or_else(|| spd_inverse(&(o.cov + Matrix3::identity() * 1e-6)))
+                .unwrap_or_else(|| Matrix3::identity() * 1e6);
+            self.sources.push(RepulsionSource {
+                mean: o.mean,
+                cov_inv,
+            });
+        }
+        for (f, x) in self.forces.iter_mut().zip(&self.displaced) {
+            *f = self.cfg.repulsion.force(x, &self.sources);
+        }
+
+        // Eq. (6), (10a): control-point dynamics.
+        self.dynamics.step(&self.forces, dt);
+        for ((p, nom), st) in self
+            .displaced
+            .iter_mut()
+            .zip(&self.nominal)
+            .zip(self.dynamics.states())
+        {
+            *p = nom + st.d;
+        }
+
+        // Eq. (7): components on the displaced curve.
+        self.gmm.update(&self.displaced);
+
+        // Eq. (3): the robot's state in travel order.
+        let u_robot = self.phase.rates(self.alpha, 0.0).u;
+        match self.cfg.state_source {
+            StateSource::Phase => {
+                let grev = self.gmm.greville();
+                let k = (0..n)
+                    .min_by(|&a, &b| {
+                        (grev[a] - u_robot)
+                            .abs()
+                            .total_cmp(&(grev[b] - u_robot).abs())
+                    })
+                    .unwrap_or(0);
+                self.hmm.set_state_from_phase(k);
+            }
+            StateSource::Filter => {
+                let r = robot.ee_position.expect("validated");
+                for k in 0..n {
+                    self.log_emission[k] = self
+                        .gmm
+                        .log_density(self.direction.point_of_state(k, n), &r);
+                }
+                self.hmm
+                    .filter(&self.log_emission, self.cfg.filter_advance_prob);
+            }
+        }
+        let k_robot = self.hmm.state();
+
+        // Eq. (8): transition probabilities from the obstacle points ahead.
+        self.ahead.clear();
+        let mut behind = 0u32;
+        for o in obstacles {
+            if self.project_progress(&o.mean) < u_robot {
+                behind += 1;
+            } else {
+                self.ahead.push(Prepared {
+                    mean: o.mean,
+                    cov: o.cov,
+                });
+            }
+        }
+        for (a, c) in self.out.transitions.iter_mut().zip(self.gmm.components()) {
+            // phi is increasing in D: the worst point is the nearest one.
+            let mut d2_min = f64::INFINITY;
+            for o in &self.ahead {
+                d2_min = d2_min.min(mahalanobis_sq_spd(&(o.mean - c.mean), &(c.cov + o.cov)));
+            }
+            *a = if d2_min.is_finite() {
+                phi(d2_min.sqrt(), self.cfg.gamma, self.cfg.slope)
+            } else {
+                1.0
+            };
+        }
+        for k in 0..n {
+            self.hmm.advance_mut()[k] = self.out.transitions[self.direction.point_of_state(k, n)];
+        }
+
+        // Eq. (9), (10b): speed scale, then rate limits.
+        let last_k = (k_robot + self.cfg.lookahead_states).min(n - 1);
+        let alpha_hat = self.hmm.advance()[k_robot..=last_k]
+            .iter()
+            .copied()
+            .fold(1.0f64, f64::min);
+        let alpha_hat = if alpha_hat < self.cfg.alpha_stop_below {
+            0.0
+        } else {
+            alpha_hat
+        };
+        let target = blend_alpha(alpha_hat, self.cfg.xi);
+        let prev = self.alpha;
+        self.alpha = if target < prev {
+            target.max(prev - self.cfg.alpha_fall_per_s * dt)
+        } else {
+            target.min(prev + self.cfg.alpha_rise_per_s * dt)
+        };
+        let alpha_dot = (self.alpha - prev) / dt;
+
+        // Eq. (9): advance the phase; next pass (reversed) when this one is done.
+        let done = self.out.done;
+        if !done {
+            self.phase.advance(self.alpha, dt);
+        }
+        let mut rates = self.phase.rates(self.alpha, alpha_dot);
+        let mut pass = self.out.pass;
+        let mut all_done = done;
+        if !done && self.phase.finished() {
+            if pass + 1 < self.task.passes {
+                pass += 1;
+                self.direction = self.direction.flipped();
+                self.phase.tau = 0.0;
+                self.hmm.reset();
+                rates = self.phase.rates(self.alpha, 0.0);
+            } else {
+                all_done = true;
+            }
+        }
+        if all_done {
+            rates.du = 0.0;
+            rates.ddu = 0.0;
+        }
+
+        // Deformed, time-scaled curve and its time derivatives, including the motion of the
+        // control points: p = Σ P_j β_j(s), ṗ = Σ P_j β_j' ṡ + Σ ḋ_j β_j, and so on.
+        let sign = self.direction.sign();
+        let s = self.direction.s_of_u(rates.u);
+        let (sd, sdd) = (sign * rates.du, sign * rates.ddu);
+        let b = self.basis.eval_basis(s);
+        let states = self.dynamics.states();
+        let (mut p, mut v, mut a) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+        for r in 0..ORDER {
+            let j = b.first + r;
+            let (pj, st) = (&self.displaced[j], &states[j]);
+            let (b0, b1, b2) = (b.values[0][r], b.values[1][r], b.values[2][r]);
+            p += pj * b0;
+            v += pj * (b1 * sd) + st.v * b0;
+            a += pj * (b2 * sd * sd + b1 * sdd) + st.v * (2.0 * b1 * sd) + st.a * b0;
+        }
+
+        let out = &mut self.out;
+        out.time += dt;
+        out.position = p;
+        out.velocity = v;
+        out.acceleration = a;
+        out.s = s;
+        out.progress = rates.u;
+        out.pass = pass;
+        out.done = all_done;
+        out.alpha = self.alpha;
+        out.alpha_hat = alpha_hat;
+        out.state = self.direction.point_of_state(k_robot, n);
+        for (d, st) in out.displacements.iter_mut().zip(states) {
+            *d = st.d;
+        }
+        out.obstacles_ahead = self.ahead.len() as u32;
+        out.obstacles_behind = behind;
+        out.compute_ns = t0.elapsed().as_nanos() as u64;
+        Ok(&self.out)
+    }
+}
