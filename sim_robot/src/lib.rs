@@ -1,4 +1,13 @@
-//! The simulated cell: Panda kinematics and controller checks, operator, camera (DESIGN.md §6).
-//!
-//! Empty for now; it comes with the simulated-cell issue.
+//! The simulated cell (DESIGN.md §5.1, §6): a Panda with its kinematics, limits and the
+//! controller's named errors behind a 1 kHz Cartesian pose interface; a scripted or replayed
+//! operator's hand; a camera observing the hand marker; and the scenario files that put them
+//! together. Every part is a pure object stepped with an injected time.
 #![forbid(unsafe_code)]
+
+pub mod controller;
+pub mod errors;
+pub mod kinematics;
+pub mod panda;
+
+pub use controller::{PandaConfig, PandaState, SimPanda, to_matrix};
+pub use errors::PandaError;

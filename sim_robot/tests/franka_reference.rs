@@ -1,0 +1,68 @@
+//! Our Panda kinematics against an independent model: franka-rs 0.4's offline FER model
+//! (`franka::Model::native_fer`), on 1000 random configurations inside the joint limits.
+
+use franka::{Frame, Model};
+use nalgebra::Vector3;
+use sim_robot::kinematics::{Joints, flange_pose, jacobian};
+use sim_robot::panda::{DOF, Q_HOME, Q_MAX, Q_MIN};
+
+const IDENTITY: [f64; 16] = [
+    1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+];
+
+/// SplitMix64, so that the configurations are the same on every run.
+fn next(state: &mut u64) -> f64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+#[test]
+fn forward_kinematics_and_jacobian_match_franka_rs_on_1000_configurations() {
+    let model = Model::native_fer();
+    let mut seed = 15066u64;
+    let (mut worst_p, mut worst_r, mut worst_j) = (0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..1000 {
+        let mut q = [0.0; DOF];
+        for i in 0..DOF {
+            q[i] = Q_MIN[i] + (Q_MAX[i] - Q_MIN[i]) * next(&mut seed);
+        }
+        let theirs = model.pose_q(Frame::Flange, &q, &IDENTITY, &IDENTITY);
+        let ours = flange_pose(&Joints::from_row_slice(&q)).to_homogeneous();
+        for c in 0..4 {
+            for r in 0..3 {
+                let d = (ours[(r, c)] - theirs[c * 4 + r]).abs();
+                if c == 3 {
+                    worst_p = worst_p.max(d);
+                } else {
+                    worst_r = worst_r.max(d);
+                }
+            }
+        }
+        let jt = model.zero_jacobian_q(Frame::Flange, &q, &IDENTITY, &IDENTITY);
+        let (j, _) = jacobian(&Joints::from_row_slice(&q));
+        for c in 0..DOF {
+            for r in 0..6 {
+                worst_j = worst_j.max((j[(r, c)] - jt[c * 6 + r]).abs());
+            }
+        }
+    }
+    assert!(worst_p < 1e-9, "position differs by {worst_p} m");
+    assert!(worst_r < 1e-9, "rotation differs by {worst_r}");
+    assert!(worst_j < 1e-9, "Jacobian differs by {worst_j}");
+}
+
+#[test]
+fn home_pose_flange_position() {
+    let p = flange_pose(&Joints::from_row_slice(&Q_HOME))
+        .translation
+        .vector;
+    assert!(
+        (p - Vector3::new(0.3069, 0.0, 0.5903)).amax() < 5e-5,
+        "{p:?}"
+    );
+    let theirs = Model::native_fer().pose_q(Frame::Flange, &Q_HOME, &IDENTITY, &IDENTITY);
+    assert!((p - Vector3::new(theirs[12], theirs[13], theirs[14])).amax() < 1e-12);
+}
