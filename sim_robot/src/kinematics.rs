@@ -46,9 +46,9 @@ pub fn jacobian(q: &Joints) -> (Jacobian, Isometry3<f64>) {
     let frames = joint_frames(q);
     let p = frames[DOF].translation.vector;
     let mut j = Jacobian::zeros();
-    for i in 0..DOF {
-        let z = frames[i].rotation * Vector3::z();
-        let o = frames[i].translation.vector;
+    for (i, f) in frames[..DOF].iter().enumerate() {
+        let z = f.rotation * Vector3::z();
+        let o = f.translation.vector;
         let lin = z.cross(&(p - o));
         j.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
         j.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
