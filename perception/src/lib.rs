@@ -1,5 +1,14 @@
-//! Perception stage: marker observations → robot base frame → multistep Kalman predictor →
-//! obstacle estimate `N(mu_obs, Sigma_obs)` with predictions (DESIGN.md §4).
-//!
-//! Empty for now; the tracker and predictor come with the simulated-cell issue.
+//! Perception stage (DESIGN.md §4): marker observations in the camera frame → robot base frame
+//! → Kalman filter on the hand (constant velocity or constant acceleration) with an innovation
+//! gate → the obstacle estimate `N(mu_obs, Sigma_obs)` the planner consumes, with a multistep
+//! prediction at configured horizons, validity and age. Pure: time is passed in.
 #![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod kalman;
+pub mod tracker;
+
+pub use tracker::{
+    Counters, Extrinsics, InputError, MarkerObservation, MotionModel, ObstacleEstimate, Outcome,
+    Prediction, TrackStatus, Tracker, TrackerConfig,
+};
