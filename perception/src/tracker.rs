@@ -72,15 +72,13 @@ impl Extrinsics {
 }
 
 impl Default for Extrinsics {
-    /// A camera 1.2 m in front of the robot, 0.6 m up, looking back at the workspace.
+    /// A camera 1.5 m in front of the robot base and 0.9 m up, looking back and down at the
+    /// workspace centre (0.5, 0, 0.35) m: optical axis (z) along (−0.876, 0, −0.482), image x
+    /// along +y.
     fn default() -> Self {
         Self {
-            translation_m: [1.6, 0.0, 0.6],
-            rpy_rad: [
-                -std::f64::consts::FRAC_PI_2,
-                0.0,
-                -std::f64::consts::FRAC_PI_2,
-            ],
+            translation_m: [1.5, 0.0, 0.9],
+            rpy_rad: [-2.073_639_537_9, 0.0, std::f64::consts::FRAC_PI_2],
         }
     }
 }
@@ -633,5 +631,21 @@ impl Tracker {
         }
         out.n_predictions = self.cfg.horizons_s.len();
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_camera_looks_back_at_the_workspace() {
+        let iso = Extrinsics::default().isometry();
+        let axis = iso.rotation * Vector3::z();
+        assert!((axis - Vector3::new(-1.0, 0.0, -0.55).normalize()).norm() < 1e-9);
+        assert!((iso.rotation * Vector3::x() - Vector3::y()).norm() < 1e-9);
+        // The workspace centre is straight ahead of the camera, 1.14 m away.
+        let p = iso.inverse_transform_point(&Vector3::new(0.5, 0.0, 0.35).into());
+        assert!((p.coords - Vector3::new(0.0, 0.0, (1.0f64 + 0.55 * 0.55).sqrt())).norm() < 1e-9);
     }
 }

@@ -4,10 +4,14 @@
 //! together. Every part is a pure object stepped with an injected time.
 #![forbid(unsafe_code)]
 
+pub mod camera;
 pub mod controller;
 pub mod errors;
 pub mod kinematics;
+pub mod operator;
 pub mod panda;
+pub mod rng;
+pub mod scenario;
 
 pub use controller::{PandaConfig, PandaState, SimPanda, to_matrix};
 pub use errors::PandaError;

@@ -5,29 +5,21 @@ use franka::{Frame, Model};
 use nalgebra::Vector3;
 use sim_robot::kinematics::{Joints, flange_pose, jacobian};
 use sim_robot::panda::{DOF, Q_HOME, Q_MAX, Q_MIN};
+use sim_robot::rng::Rng;
 
 const IDENTITY: [f64; 16] = [
     1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
 ];
 
-/// SplitMix64, so that the configurations are the same on every run.
-fn next(state: &mut u64) -> f64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-}
-
 #[test]
 fn forward_kinematics_and_jacobian_match_franka_rs_on_1000_configurations() {
     let model = Model::native_fer();
-    let mut seed = 15066u64;
+    let mut rng = Rng::new(15066);
     let (mut worst_p, mut worst_r, mut worst_j) = (0.0f64, 0.0f64, 0.0f64);
     for _ in 0..1000 {
         let mut q = [0.0; DOF];
         for i in 0..DOF {
-            q[i] = Q_MIN[i] + (Q_MAX[i] - Q_MIN[i]) * next(&mut seed);
+            q[i] = rng.range(Q_MIN[i], Q_MAX[i]);
         }
         let theirs = model.pose_q(Frame::Flange, &q, &IDENTITY, &IDENTITY);
         let ours = flange_pose(&Joints::from_row_slice(&q)).to_homogeneous();

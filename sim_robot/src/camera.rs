@@ -1,0 +1,386 @@
+//! The simulated camera (DESIGN.md §6): a fixed pinhole camera observing the hand marker at a
+//! frame rate, with latency, Gaussian noise in the camera frame (larger in depth), occasional
+//! large errors (up to 4 cm, as the paper saw), burst dropouts (occlusion) and loss outside the
+//! field of view. Output: marker observations in the camera frame, stamped with their capture
+//! time, delivered `latency_s` later. Deterministic given the seed.
+
+use std::collections::VecDeque;
+
+use nalgebra::Vector3;
+use perception::{Extrinsics, MarkerObservation};
+use serde::{Deserialize, Serialize};
+
+use crate::rng::Rng;
+
+/// Camera model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// True camera pose in the base frame.
+    pub extrinsics: Extrinsics,
+    /// Frames per second.
+    pub fps: f64,
+    /// Exposure to delivery (s).
+    pub latency_s: f64,
+    /// Noise standard deviation along the camera x, y and z (depth) axes (m).
+    pub noise_sigma_m: [f64; 3],
+    /// Probability that a frame carries a large error.
+    pub outlier_prob: f64,
+    /// Largest large error (m); its size is uniform in [1 cm, this].
+    pub outlier_max_m: f64,
+    /// Probability per frame that an occlusion burst starts.
+    pub dropout_start_prob: f64,
+    /// Mean length of an occlusion burst (frames).
+    pub dropout_mean_frames: f64,
+    /// Horizontal field of view (deg).
+    pub fov_h_deg: f64,
+    /// Vertical field of view (deg).
+    pub fov_v_deg: f64,
+    /// Nearest visible depth (m).
+    pub min_range_m: f64,
+    /// Farthest visible depth (m).
+    pub max_range_m: f64,
+}
+
+impl Default for CameraConfig {
+    /// A RealSense D435-like colour camera: 30 fps, 40 ms latency, 69° × 42°, a few mm of noise.
+    fn default() -> Self {
+        Self {
+            extrinsics: Extrinsics::default(),
+            fps: 30.0,
+            latency_s: 0.04,
+            noise_sigma_m: [0.003, 0.003, 0.006],
+            outlier_prob: 0.01,
+            outlier_max_m: 0.04,
+            dropout_start_prob: 0.005,
+            dropout_mean_frames: 6.0,
+            fov_h_deg: 69.0,
+            fov_v_deg: 42.0,
+            min_range_m: 0.2,
+            max_range_m: 3.0,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// Check every field; the error names it.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let prob = |v: f64| (0.0..=1.0).contains(&v);
+        let checks: [(&str, bool); 11] = [
+            ("camera.fps", pos(self.fps)),
+            (
+                "camera.latency_s",
+                self.latency_s.is_finite() && self.latency_s >= 0.0,
+            ),
+            (
+                "camera.noise_sigma_m",
+                self.noise_sigma_m
+                    .iter()
+                    .all(|&v| v.is_finite() && v >= 0.0),
+            ),
+            ("camera.outlier_prob", prob(self.outlier_prob)),
+            (
+                "camera.outlier_max_m",
+                self.outlier_max_m.is_finite() && self.outlier_max_m >= 0.01,
+            ),
+            ("camera.dropout_start_prob", prob(self.dropout_start_prob)),
+            (
+                "camera.dropout_mean_frames",
+                self.dropout_mean_frames.is_finite() && self.dropout_mean_frames >= 1.0,
+            ),
+            (
+                "camera.fov_h_deg",
+                pos(self.fov_h_deg) && self.fov_h_deg < 180.0,
+            ),
+            (
+                "camera.fov_v_deg",
+                pos(self.fov_v_deg) && self.fov_v_deg < 180.0,
+            ),
+            (
+                "camera.min_range_m",
+                self.min_range_m.is_finite() && self.min_range_m >= 0.0,
+            ),
+            (
+                "camera.max_range_m",
+                self.max_range_m.is_finite() && self.max_range_m > self.min_range_m,
+            ),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((f, _)) => Err(format!("{f} is out of range")),
+            None => Ok(()),
+        }
+    }
+}
+
+/// What happened to the frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CameraCounters {
+    /// Frames exposed.
+    pub frames: u64,
+    /// Observations produced.
+    pub observed: u64,
+    /// No hand in the cell.
+    pub no_hand: u64,
+    /// Hand outside the field of view or range.
+    pub out_of_view: u64,
+    /// Lost to occlusion bursts.
+    pub occluded: u64,
+    /// Observations with a large error.
+    pub large_errors: u64,
+}
+
+/// An observation and when it reaches the program.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Delivered {
+    /// The observation (capture time, camera-frame position).
+    pub obs: MarkerObservation,
+    /// Delivery time (s).
+    pub delivery_time: f64,
+}
+
+/// The simulated camera.
+#[derive(Debug, Clone)]
+pub struct SimCamera {
+    cfg: CameraConfig,
+    rng: Rng,
+    next_frame: u64,
+    burst_left: u64,
+    queue: VecDeque<Delivered>,
+    counters: CameraCounters,
+    tan_h: f64,
+    tan_v: f64,
+}
+
+impl SimCamera {
+    /// A camera whose first frame is exposed at t = 0.
+    pub fn new(cfg: CameraConfig, seed: u64) -> Self {
+        let cap = (cfg.fps * cfg.latency_s).ceil() as usize + 4;
+        Self {
+            rng: Rng::new(seed ^ 0xCA3E_7A00),
+            next_frame: 0,
+            burst_left: 0,
+            queue: VecDeque::with_capacity(cap),
+            counters: CameraCounters::default(),
+            tan_h: (cfg.fov_h_deg.to_radians() / 2.0).tan(),
+            tan_v: (cfg.fov_v_deg.to_radians() / 2.0).tan(),
+            cfg,
+        }
+    }
+
+    /// Counters.
+    pub fn counters(&self) -> &CameraCounters {
+        &self.counters
+    }
+
+    /// Configuration.
+    pub fn config(&self) -> &CameraConfig {
+        &self.cfg
+    }
+
+    /// Is the base-frame point visible (in range and field of view)?
+    pub fn sees(&self, p_base: &Vector3<f64>) -> bool {
+        let p = self
+            .cfg
+            .extrinsics
+            .isometry()
+            .inverse_transform_point(&(*p_base).into());
+        p.z >= self.cfg.min_range_m
+            && p.z <= self.cfg.max_range_m
+            && (p.x / p.z).abs() <= self.tan_h
+            && (p.y / p.z).abs() <= self.tan_v
+    }
+
+    fn expose(&mut self, t: f64, hand: Option<Vector3<f64>>) {
+        self.counters.frames += 1;
+        // The occlusion process runs whether or not a hand is there.
+        if self.burst_left > 0 {
+            self.burst_left -= 1;
+        } else if self.rng.chance(self.cfg.dropout_start_prob) {
+            // Geometric burst length with the configured mean.
+            let p = 1.0 / self.cfg.dropout_mean_frames;
+            let mut n = 1;
+            while !self.rng.chance(p) && n < 10_000 {
+                n += 1;
+            }
+            self.burst_left = n - 1;
+            if hand.is_some() {
+                self.counters.occluded += 1;
+            }
+            return;
+        }
+        let noise = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal());
+        let large = self.rng.chance(self.cfg.outlier_prob);
+        let dir = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal());
+        let size = self.rng.range(0.01, self.cfg.outlier_max_m);
+        let Some(p_base) = hand else {
+            self.counters.no_hand += 1;
+            return;
+        };
+        if self.burst_left > 0 {
+            self.counters.occluded += 1;
+            return;
+        }
+        if !self.sees(&p_base) {
+            self.counters.out_of_view += 1;
+            return;
+        }
+        let iso = self.cfg.extrinsics.isometry();
+        let mut p = iso.inverse_transform_point(&p_base.into()).coords
+            + noise.component_mul(&Vector3::from(self.cfg.noise_sigma_m));
+        if large && dir.norm() > 1e-9 {
+            p += dir.normalize() * size;
+            self.counters.large_errors += 1;
+        }
+        self.counters.observed += 1;
+        self.queue.push_back(Delivered {
+            obs: MarkerObservation {
+                capture_time: t,
+                position_cam: p,
+            },
+            delivery_time: t + self.cfg.latency_s,
+        });
+    }
+
+    /// Expose every frame due up to `now` (the hand's true base-frame position from `hand`) and
+    /// return the next observation delivered by `now`, if any. Call until it returns `None`.
+    pub fn poll(
+        &mut self,
+        now: f64,
+        hand: impl Fn(f64) -> Option<Vector3<f64>>,
+    ) -> Option<Delivered> {
+        loop {
+            let t = self.next_frame as f64 / self.cfg.fps;
+            if t > now {
+                break;
+            }
+            self.next_frame += 1;
+            self.expose(t, hand(t));
+        }
+        if self.queue.front().is_some_and(|d| d.delivery_time <= now) {
+            self.queue.pop_front()
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(
+        cfg: CameraConfig,
+        seed: u64,
+        secs: f64,
+        hand: impl Fn(f64) -> Option<Vector3<f64>> + Copy,
+    ) -> (Vec<Delivered>, CameraCounters) {
+        let mut cam = SimCamera::new(cfg, seed);
+        let mut out = Vec::new();
+        for k in 0..(secs * 1000.0) as usize {
+            let now = k as f64 * 1e-3;
+            while let Some(d) = cam.poll(now, hand) {
+                out.push(d);
+            }
+        }
+        (out, *cam.counters())
+    }
+
+    fn still(_: f64) -> Option<Vector3<f64>> {
+        Some(Vector3::new(0.5, 0.0, 0.4))
+    }
+
+    #[test]
+    fn rate_latency_and_noise() {
+        let cfg = CameraConfig {
+            outlier_prob: 0.0,
+            dropout_start_prob: 0.0,
+            ..CameraConfig::default()
+        };
+        let (obs, c) = run(cfg, 1, 10.0, still);
+        assert_eq!(c.frames, 300);
+        assert_eq!(
+            obs.len(),
+            299,
+            "the last frame is still in flight at t = 10 s"
+        );
+        for d in &obs {
+            assert!((d.delivery_time - d.obs.capture_time - 0.04).abs() < 1e-12);
+        }
+        let truth = cfg
+            .extrinsics
+            .isometry()
+            .inverse_transform_point(&Vector3::new(0.5, 0.0, 0.4).into())
+            .coords;
+        let n = obs.len() as f64;
+        let var: Vector3<f64> = obs
+            .iter()
+            .map(|d| (d.obs.position_cam - truth).map(|e| e * e))
+            .sum::<Vector3<f64>>()
+            / n;
+        assert!(
+            (var.x.sqrt() - 0.003).abs() < 0.0006 && (var.z.sqrt() - 0.006).abs() < 0.0012,
+            "{var:?}"
+        );
+    }
+
+    #[test]
+    fn large_errors_are_at_most_4_cm_and_dropouts_come_in_bursts() {
+        let cfg = CameraConfig {
+            noise_sigma_m: [0.0; 3],
+            outlier_prob: 0.05,
+            dropout_start_prob: 0.02,
+            dropout_mean_frames: 8.0,
+            ..CameraConfig::default()
+        };
+        let (obs, c) = run(cfg, 3, 60.0, still);
+        let truth = cfg
+            .extrinsics
+            .isometry()
+            .inverse_transform_point(&Vector3::new(0.5, 0.0, 0.4).into())
+            .coords;
+        let errs: Vec<f64> = obs
+            .iter()
+            .map(|d| (d.obs.position_cam - truth).norm())
+            .collect();
+        assert!(errs.iter().all(|&e| e <= 0.04 + 1e-12));
+        assert_eq!(
+            errs.iter().filter(|&&e| e >= 0.01 - 1e-12).count() as u64,
+            c.large_errors
+        );
+        assert!(c.large_errors > 40);
+        // Bursts: the gaps between consecutive observations are often several frames long.
+        let gaps = obs
+            .windows(2)
+            .filter(|w| w[1].obs.capture_time - w[0].obs.capture_time > 3.5 / 30.0)
+            .count();
+        assert!(
+            gaps > 10 && c.occluded > 5 * gaps as u64 / 2,
+            "gaps {gaps}, occluded {}",
+            c.occluded
+        );
+    }
+
+    #[test]
+    fn outside_the_field_of_view_is_not_seen() {
+        let cfg = CameraConfig::default();
+        let cam = SimCamera::new(cfg, 0);
+        assert!(cam.sees(&Vector3::new(0.5, 0.0, 0.4)));
+        assert!(!cam.sees(&Vector3::new(0.5, 1.5, 0.4)), "far to the side");
+        assert!(!cam.sees(&Vector3::new(2.0, 0.0, 0.6)), "behind the camera");
+        let (obs, c) = run(cfg, 0, 2.0, |_| Some(Vector3::new(0.5, 1.5, 0.4)));
+        assert!(obs.is_empty() && c.out_of_view > 50);
+        let (obs, c) = run(cfg, 0, 2.0, |_| None);
+        assert!(obs.is_empty() && c.no_hand + c.occluded == c.frames);
+    }
+
+    #[test]
+    fn same_seed_same_frames() {
+        let cfg = CameraConfig::default();
+        let a = run(cfg, 9, 5.0, still);
+        let b = run(cfg, 9, 5.0, still);
+        let c = run(cfg, 10, 5.0, still);
+        assert_eq!(a, b);
+        assert_ne!(a.0, c.0);
+    }
+}

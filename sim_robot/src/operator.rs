@@ -1,0 +1,729 @@
+//! The simulated operator's hand (DESIGN.md §6): scripted motions placed relative to a point of
+//! the task path, seeded random reaching, and replay of a recorded `t,x,y,z` CSV. Every motion
+//! ends with the hand leaving the cell (`None`), so the robot can finish its task.
+//!
+//! A motion is built into a [`HandTrajectory`]: timed waypoints joined by minimum-jerk segments
+//! (`ease`) or straight constant-speed segments, with the hand present only inside its window.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::rng::Rng;
+
+/// Where a scripted motion is placed: a point of the task path and its direction there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Anchor {
+    /// Point on the nominal path (m).
+    pub point: Vector3<f64>,
+    /// Unit tangent of the path at the point.
+    pub tangent: Vector3<f64>,
+}
+
+impl Anchor {
+    /// Horizontal unit vector across the path (`z × tangent`), the side the hand comes from.
+    pub fn across(&self) -> Vector3<f64> {
+        let n = Vector3::z().cross(&self.tangent);
+        if n.norm() > 1e-9 {
+            n.normalize()
+        } else {
+            Vector3::x()
+        }
+    }
+}
+
+/// How the hand moves (`motion = "..."` in the `[hand]` table of a scenario).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "motion", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum HandMotion {
+    /// No hand.
+    Absent,
+    /// Sweeps across the path above the anchor at constant speed.
+    PassAbove {
+        /// Path parameter of the anchor.
+        at_s: f64,
+        /// Height above the path (m).
+        height_m: f64,
+        /// Speed (m/s).
+        speed_mps: f64,
+        /// When the sweep starts (s).
+        start_s: f64,
+        /// Length of the sweep, centred on the anchor (m).
+        #[serde(default = "default_span")]
+        span_m: f64,
+    },
+    /// Darts in front of the path from the side, holds, then leaves.
+    SuddenFront {
+        /// Path parameter of the anchor.
+        at_s: f64,
+        /// Height above the path at the end of the dart (m).
+        #[serde(default)]
+        height_m: f64,
+        /// When it appears, 0.4 m to the side (s).
+        appear_s: f64,
+        /// Duration of the dart (s).
+        #[serde(default = "default_dart")]
+        move_time_s: f64,
+        /// How long it stays (s).
+        hold_s: f64,
+    },
+    /// Comes in, rests on the path, leaves.
+    RestOnPath {
+        /// Path parameter of the anchor.
+        at_s: f64,
+        /// Height above the path (m).
+        #[serde(default)]
+        height_m: f64,
+        /// When it arrives (s).
+        arrive_s: f64,
+        /// How long it rests (s).
+        hold_s: f64,
+    },
+    /// Crosses the path at speed through the anchor.
+    Crossing {
+        /// Path parameter of the anchor.
+        at_s: f64,
+        /// Height above the path (m).
+        #[serde(default)]
+        height_m: f64,
+        /// Speed (m/s, at most 2).
+        speed_mps: f64,
+        /// When it starts, 0.6 m to the side (s).
+        start_s: f64,
+    },
+    /// Approaches the anchor from the side to a distance, holds, retreats.
+    ApproachRetreat {
+        /// Path parameter of the anchor.
+        at_s: f64,
+        /// Closest distance to the anchor (m).
+        closest_m: f64,
+        /// Start 0.6 m away (s).
+        start_s: f64,
+        /// Duration of the approach and of the retreat (s).
+        move_time_s: f64,
+        /// Hold at the closest point (s).
+        hold_s: f64,
+    },
+    /// Minimum-jerk reaches between random targets in a box.
+    RandomReaching {
+        /// Seed of the targets and durations.
+        seed: u64,
+        /// Box corner (m).
+        box_min: [f64; 3],
+        /// Opposite corner (m).
+        box_max: [f64; 3],
+        /// Range of segment durations (s).
+        segment_s: [f64; 2],
+        /// When the hand enters (s).
+        start_s: f64,
+        /// How long it reaches about (s).
+        duration_s: f64,
+    },
+    /// A recorded trajectory from CSV (`t,x,y,z`, s and m in the robot base frame).
+    Replay {
+        /// CSV file, relative to the scenario file.
+        file: PathBuf,
+        /// Translation applied after the rotation (m).
+        #[serde(default)]
+        translation_m: [f64; 3],
+        /// Rotation (roll, pitch, yaw; rad).
+        #[serde(default)]
+        rpy_rad: [f64; 3],
+        /// Time scale: recorded time `t` plays at `offset + t · scale`.
+        #[serde(default = "one")]
+        time_scale: f64,
+        /// Time offset (s).
+        #[serde(default)]
+        time_offset_s: f64,
+    },
+}
+
+fn default_span() -> f64 {
+    0.8
+}
+fn default_dart() -> f64 {
+    0.4
+}
+fn one() -> f64 {
+    1.0
+}
+
+/// A bad hand description or recording.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HandError {
+    /// A field is out of its domain.
+    #[error("hand.{field}: {reason}")]
+    Field {
+        /// Field.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The CSV could not be read.
+    #[error("{path}: {reason}")]
+    Io {
+        /// File.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// A line of the CSV is malformed.
+    #[error("{path}:{line}: {reason}")]
+    Csv {
+        /// File.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// How two waypoints are joined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Join {
+    Ease,
+    Linear,
+}
+
+/// Timed waypoints; the hand is present from the first to the last.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandTrajectory {
+    points: Vec<(f64, Vector3<f64>, Join)>,
+}
+
+impl HandTrajectory {
+    /// No hand at all.
+    pub fn absent() -> Self {
+        Self { points: Vec::new() }
+    }
+
+    /// Samples joined linearly (replay).
+    pub fn linear(samples: Vec<(f64, Vector3<f64>)>) -> Self {
+        Self {
+            points: samples
+                .into_iter()
+                .map(|(t, p)| (t, p, Join::Linear))
+                .collect(),
+        }
+    }
+
+    /// Hand position at `t`, `None` when the hand is not in the cell.
+    pub fn at(&self, t: f64) -> Option<Vector3<f64>> {
+        let first = self.points.first()?;
+        let last = self.points.last()?;
+        if t < first.0 || t > last.0 {
+            return None;
+        }
+        let i = self
+            .points
+            .partition_point(|p| p.0 <= t)
+            .clamp(1, self.points.len() - 1);
+        let (t0, p0, _) = self.points[i - 1];
+        let (t1, p1, join) = self.points[i];
+        if t1 <= t0 {
+            return Some(p1);
+        }
+        let x = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+        let s = match join {
+            Join::Linear => x,
+            Join::Ease => x * x * x * (10.0 - 15.0 * x + 6.0 * x * x),
+        };
+        Some(p0 + (p1 - p0) * s)
+    }
+
+    /// Time the hand enters and leaves, if it ever does.
+    pub fn window(&self) -> Option<(f64, f64)> {
+        Some((self.points.first()?.0, self.points.last()?.0))
+    }
+
+    /// Highest speed along the trajectory, by sampling at 1 ms (m/s).
+    pub fn peak_speed(&self) -> f64 {
+        let Some((a, b)) = self.window() else {
+            return 0.0;
+        };
+        let n = ((b - a) / 1e-3) as usize;
+        (0..n)
+            .filter_map(|k| {
+                let t = a + k as f64 * 1e-3;
+                Some((self.at(t + 1e-3)? - self.at(t)?).norm() / 1e-3)
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<f64, HandError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(HandError::Field {
+            field,
+            reason: format!("must be > 0, got {v}"),
+        })
+    }
+}
+
+fn non_negative(field: &'static str, v: f64) -> Result<f64, HandError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(HandError::Field {
+            field,
+            reason: format!("must be >= 0, got {v}"),
+        })
+    }
+}
+
+fn in_unit(field: &'static str, v: f64) -> Result<f64, HandError> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(HandError::Field {
+            field,
+            reason: format!("must be in [0, 1], got {v}"),
+        })
+    }
+}
+
+impl HandMotion {
+    /// The path parameter the motion is placed at, if it is placed on the path.
+    pub fn anchor_s(&self) -> Option<f64> {
+        match self {
+            HandMotion::PassAbove { at_s, .. }
+            | HandMotion::SuddenFront { at_s, .. }
+            | HandMotion::RestOnPath { at_s, .. }
+            | HandMotion::Crossing { at_s, .. }
+            | HandMotion::ApproachRetreat { at_s, .. } => Some(*at_s),
+            _ => None,
+        }
+    }
+
+    /// Build the trajectory; `base_dir` resolves a replay file.
+    pub fn build(&self, anchor: &Anchor, base_dir: &Path) -> Result<HandTrajectory, HandError> {
+        let side = anchor.across();
+        let up = Vector3::z();
+        let e = Join::Ease;
+        let points = match *self {
+            HandMotion::Absent => Vec::new(),
+            HandMotion::PassAbove {
+                at_s,
+                height_m,
+                speed_mps,
+                start_s,
+                span_m,
+            } => {
+                in_unit("at_s", at_s)?;
+                non_negative("height_m", height_m)?;
+                positive("speed_mps", speed_mps)?;
+                non_negative("start_s", start_s)?;
+                positive("span_m", span_m)?;
+                let c = anchor.point + up * height_m;
+                vec![
+                    (start_s, c - side * (span_m / 2.0), Join::Linear),
+                    (
+                        start_s + span_m / speed_mps,
+                        c + side * (span_m / 2.0),
+                        Join::Linear,
+                    ),
+                ]
+            }
+            HandMotion::SuddenFront {
+                at_s,
+                height_m,
+                appear_s,
+                move_time_s,
+                hold_s,
+            } => {
+                in_unit("at_s", at_s)?;
+                non_negative("height_m", height_m)?;
+                non_negative("appear_s", appear_s)?;
+                positive("move_time_s", move_time_s)?;
+                non_negative("hold_s", hold_s)?;
+                let at = anchor.point + up * height_m;
+                let out = at + side * 0.4;
+                let t1 = appear_s + move_time_s;
+                let t2 = t1 + hold_s;
+                vec![
+                    (appear_s, out, e),
+                    (t1, at, e),
+                    (t2, at, e),
+                    (t2 + 0.8, out + side * 0.3, e),
+                ]
+            }
+            HandMotion::RestOnPath {
+                at_s,
+                height_m,
+                arrive_s,
+                hold_s,
+            } => {
+                in_unit("at_s", at_s)?;
+                non_negative("height_m", height_m)?;
+                positive("arrive_s", arrive_s)?;
+                non_negative("hold_s", hold_s)?;
+                let at = anchor.point + up * height_m;
+                let out = at + side * 0.5 + up * 0.1;
+                let t0 = (arrive_s - 1.0).max(0.0);
+                vec![
+                    (t0, out, e),
+                    (arrive_s, at, e),
+                    (arrive_s + hold_s, at, e),
+                    (arrive_s + hold_s + 1.0, out, e),
+                ]
+            }
+            HandMotion::Crossing {
+                at_s,
+                height_m,
+                speed_mps,
+                start_s,
+            } => {
+                in_unit("at_s", at_s)?;
+                non_negative("height_m", height_m)?;
+                positive("speed_mps", speed_mps)?;
+                if speed_mps > 2.0 {
+                    return Err(HandError::Field {
+                        field: "speed_mps",
+                        reason: format!("a hand crosses at most at 2 m/s, got {speed_mps}"),
+                    });
+                }
+                non_negative("start_s", start_s)?;
+                let c = anchor.point + up * height_m;
+                vec![
+                    (start_s, c + side * 0.6, Join::Linear),
+                    (start_s + 1.2 / speed_mps, c - side * 0.6, Join::Linear),
+                ]
+            }
+            HandMotion::ApproachRetreat {
+                at_s,
+                closest_m,
+                start_s,
+                move_time_s,
+                hold_s,
+            } => {
+                in_unit("at_s", at_s)?;
+                non_negative("closest_m", closest_m)?;
+                non_negative("start_s", start_s)?;
+                positive("move_time_s", move_time_s)?;
+                non_negative("hold_s", hold_s)?;
+                if closest_m >= 0.6 {
+                    return Err(HandError::Field {
+                        field: "closest_m",
+                        reason: "must be below the 0.6 m start distance".into(),
+                    });
+                }
+                let far = anchor.point + side * 0.6;
+                let near = anchor.point + side * closest_m;
+                let t1 = start_s + move_time_s;
+                let t2 = t1 + hold_s;
+                vec![
+                    (start_s, far, e),
+                    (t1, near, e),
+                    (t2, near, e),
+                    (t2 + move_time_s, far, e),
+                ]
+            }
+            HandMotion::RandomReaching {
+                seed,
+                box_min,
+                box_max,
+                segment_s,
+                start_s,
+                duration_s,
+            } => {
+                let lo = Vector3::from(box_min);
+                let hi = Vector3::from(box_max);
+                if !(lo.iter().chain(hi.iter()).all(|v| v.is_finite())
+                    && (0..3).all(|i| lo[i] < hi[i]))
+                {
+                    return Err(HandError::Field {
+                        field: "box_min",
+                        reason: "box_min must be finite and below box_max on every axis".into(),
+                    });
+                }
+                if !(segment_s[0].is_finite() && segment_s[0] > 0.0 && segment_s[1] >= segment_s[0])
+                {
+                    return Err(HandError::Field {
+                        field: "segment_s",
+                        reason: "must be [min, max] with 0 < min <= max".into(),
+                    });
+                }
+                non_negative("start_s", start_s)?;
+                positive("duration_s", duration_s)?;
+                let mut rng = Rng::new(seed);
+                let pick = |rng: &mut Rng| Vector3::from_fn(|i, _| rng.range(lo[i], hi[i]));
+                let entry = pick(&mut rng);
+                let out = Vector3::new(entry.x, hi.y + 0.5, entry.z);
+                let mut pts = vec![(start_s, out, e), (start_s + 1.0, entry, e)];
+                let mut t = start_s + 1.0;
+                while t < start_s + duration_s {
+                    t += rng.range(segment_s[0], segment_s[1]);
+                    pts.push((t, pick(&mut rng), e));
+                }
+                let last = pts.last().expect("entry").1;
+                pts.push((t + 1.0, Vector3::new(last.x, hi.y + 0.5, last.z), e));
+                pts
+            }
+            HandMotion::Replay {
+                ref file,
+                translation_m,
+                rpy_rad,
+                time_scale,
+                time_offset_s,
+            } => {
+                positive("time_scale", time_scale)?;
+                if !(translation_m.iter().chain(&rpy_rad).all(|v| v.is_finite())
+                    && time_offset_s.is_finite())
+                {
+                    return Err(HandError::Field {
+                        field: "translation_m",
+                        reason: "placement must be finite".into(),
+                    });
+                }
+                let path = base_dir.join(file);
+                let samples = read_csv(&path)?;
+                let [r, p, y] = rpy_rad;
+                let place = Isometry3::from_parts(
+                    Translation3::from(Vector3::from(translation_m)),
+                    UnitQuaternion::from_euler_angles(r, p, y),
+                );
+                return Ok(HandTrajectory::linear(
+                    samples
+                        .into_iter()
+                        .map(|(t, x)| {
+                            (
+                                time_offset_s + t * time_scale,
+                                place.transform_point(&x.into()).coords,
+                            )
+                        })
+                        .collect(),
+                ));
+            }
+        };
+        Ok(HandTrajectory { points })
+    }
+}
+
+/// Read a `t,x,y,z` CSV (header required, columns in any order, `#` comments and blank lines
+/// skipped). Errors name the line.
+pub fn read_csv(path: &Path) -> Result<Vec<(f64, Vector3<f64>)>, HandError> {
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| HandError::Io {
+        path: p.clone(),
+        reason: e.to_string(),
+    })?;
+    parse_csv(&text, &p)
+}
+
+/// Parse CSV text (see [`read_csv`]); `name` is used in errors.
+pub fn parse_csv(text: &str, name: &str) -> Result<Vec<(f64, Vector3<f64>)>, HandError> {
+    let err = |line: usize, reason: String| HandError::Csv {
+        path: name.to_string(),
+        line,
+        reason,
+    };
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+    let (hl, header) = lines
+        .next()
+        .ok_or_else(|| err(1, "empty file: expected a header t,x,y,z".into()))?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let idx = |name: &str| cols.iter().position(|c| *c == name);
+    let (Some(it), Some(ix), Some(iy), Some(iz)) = (idx("t"), idx("x"), idx("y"), idx("z")) else {
+        return Err(err(
+            hl,
+            format!("header must name the columns t,x,y,z, got `{header}`"),
+        ));
+    };
+    let mut out: Vec<(f64, Vector3<f64>)> = Vec::new();
+    for (ln, l) in lines {
+        let f: Vec<&str> = l.split(',').map(str::trim).collect();
+        if f.len() != cols.len() {
+            return Err(err(
+                ln,
+                format!("expected {} columns, got {}", cols.len(), f.len()),
+            ));
+        }
+        let num = |i: usize, c: &str| -> Result<f64, HandError> {
+            let v: f64 = f[i]
+                .parse()
+                .map_err(|_| err(ln, format!("column {c}: `{}` is not a number", f[i])))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(err(ln, format!("column {c}: {v} is not finite")))
+            }
+        };
+        let t = num(it, "t")?;
+        let p = Vector3::new(num(ix, "x")?, num(iy, "y")?, num(iz, "z")?);
+        if let Some((prev, _)) = out.last()
+            && t <= *prev
+        {
+            return Err(err(
+                ln,
+                format!("time {t} does not increase (previous {prev})"),
+            ));
+        }
+        out.push((t, p));
+    }
+    if out.len() < 2 {
+        return Err(err(hl, "needs at least two samples".into()));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn anchor() -> Anchor {
+        Anchor {
+            point: Vector3::new(0.55, 0.0, 0.3),
+            tangent: Vector3::y(),
+        }
+    }
+
+    #[test]
+    fn scripted_motions_do_what_they_say() {
+        let a = anchor();
+        let dir = Path::new(".");
+        let pass = HandMotion::PassAbove {
+            at_s: 0.5,
+            height_m: 0.1,
+            speed_mps: 0.5,
+            start_s: 1.0,
+            span_m: 0.8,
+        }
+        .build(&a, dir)
+        .unwrap();
+        assert!(pass.at(0.9).is_none());
+        assert!((pass.at(1.8).unwrap() - (a.point + Vector3::z() * 0.1)).norm() < 1e-12);
+        assert!((pass.peak_speed() - 0.5).abs() < 1e-6);
+        assert!(pass.at(2.7).is_none(), "it leaves");
+        let cross = HandMotion::Crossing {
+            at_s: 0.5,
+            height_m: 0.0,
+            speed_mps: 2.0,
+            start_s: 0.0,
+        }
+        .build(&a, dir)
+        .unwrap();
+        assert!((cross.peak_speed() - 2.0).abs() < 1e-6);
+        assert!(
+            HandMotion::Crossing {
+                at_s: 0.5,
+                height_m: 0.0,
+                speed_mps: 2.5,
+                start_s: 0.0
+            }
+            .build(&a, dir)
+            .is_err()
+        );
+        let rest = HandMotion::RestOnPath {
+            at_s: 0.5,
+            height_m: 0.0,
+            arrive_s: 2.0,
+            hold_s: 3.0,
+        }
+        .build(&a, dir)
+        .unwrap();
+        assert_eq!(rest.at(3.0).unwrap(), a.point);
+        assert!(rest.at(6.1).is_none());
+        let ar = HandMotion::ApproachRetreat {
+            at_s: 0.5,
+            closest_m: 0.05,
+            start_s: 0.0,
+            move_time_s: 1.0,
+            hold_s: 1.0,
+        }
+        .build(&a, dir)
+        .unwrap();
+        assert!(((ar.at(1.5).unwrap() - a.point).norm() - 0.05).abs() < 1e-12);
+        let sf = HandMotion::SuddenFront {
+            at_s: 0.5,
+            height_m: 0.0,
+            appear_s: 1.0,
+            move_time_s: 0.4,
+            hold_s: 1.0,
+        }
+        .build(&a, dir)
+        .unwrap();
+        assert!(sf.peak_speed() > 1.5, "a dart is fast: {}", sf.peak_speed());
+        assert!(HandMotion::Absent.build(&a, dir).unwrap().at(1.0).is_none());
+    }
+
+    #[test]
+    fn random_reaching_is_seeded_and_stays_in_its_box() {
+        let m = |seed| HandMotion::RandomReaching {
+            seed,
+            box_min: [0.3, -0.3, 0.2],
+            box_max: [0.7, 0.3, 0.6],
+            segment_s: [0.6, 1.2],
+            start_s: 1.0,
+            duration_s: 8.0,
+        };
+        let a = m(1).build(&anchor(), Path::new(".")).unwrap();
+        let b = m(1).build(&anchor(), Path::new(".")).unwrap();
+        let c = m(2).build(&anchor(), Path::new(".")).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        let (t0, t1) = a.window().unwrap();
+        for k in 0..((t1 - t0 - 2.0) / 0.01) as usize {
+            let p = a.at(t0 + 1.0 + k as f64 * 0.01).unwrap();
+            assert!(
+                p.x >= 0.3 - 1e-9 && p.x <= 0.7 + 1e-9 && p.z >= 0.2 - 1e-9 && p.z <= 0.6 + 1e-9
+            );
+        }
+        assert!(a.peak_speed() < 2.0);
+    }
+
+    #[test]
+    fn csv_errors_name_the_line() {
+        let ok = "t,x,y,z\n0,0,0,0\n# comment\n0.5,1,0,0\n";
+        assert_eq!(parse_csv(ok, "f").unwrap().len(), 2);
+        let reordered = parse_csv("x,y,z,t\n1,2,3,0\n4,5,6,1\n", "f").unwrap();
+        assert_eq!(reordered[1], (1.0, Vector3::new(4.0, 5.0, 6.0)));
+        for (text, line, what) in [
+            ("t,x,y\n0,0,0\n", 1, "header"),
+            ("t,x,y,z\n0,0,0,0\n1,0,zero,0\n", 3, "not a number"),
+            ("t,x,y,z\n0,0,0,0\n1,0,inf,0\n", 3, "not finite"),
+            ("t,x,y,z\n0,0,0,0\n1,0,0\n", 3, "columns"),
+            (
+                "t,x,y,z\n0,0,0,0\n1,0,0,0\n1,0,0,0\n",
+                4,
+                "does not increase",
+            ),
+            ("t,x,y,z\n0,0,0,0\n", 1, "two samples"),
+        ] {
+            match parse_csv(text, "f") {
+                Err(HandError::Csv {
+                    line: l, reason, ..
+                }) => {
+                    assert_eq!(l, line, "{text:?}: {reason}");
+                    assert!(reason.contains(what), "{reason}");
+                }
+                other => panic!("{text:?}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn replay_places_and_scales_a_recording() {
+        let dir = std::env::temp_dir().join(format!("hrc-replay-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("hand.csv"), "t,x,y,z\n0,0,0,0\n1,0.1,0,0\n").unwrap();
+        let m = HandMotion::Replay {
+            file: "hand.csv".into(),
+            translation_m: [0.5, 0.0, 0.3],
+            rpy_rad: [0.0, 0.0, std::f64::consts::FRAC_PI_2],
+            time_scale: 2.0,
+            time_offset_s: 1.0,
+        };
+        let tr = m.build(&anchor(), &dir).unwrap();
+        assert!(tr.at(0.9).is_none());
+        assert!((tr.at(3.0).unwrap() - Vector3::new(0.5, 0.1, 0.3)).norm() < 1e-12);
+        assert!((tr.at(2.0).unwrap() - Vector3::new(0.5, 0.05, 0.3)).norm() < 1e-12);
+    }
+}
