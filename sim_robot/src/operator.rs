@@ -187,16 +187,74 @@ enum Join {
     Linear,
 }
 
+/// A seeded tremor added to any motion: per axis, three sinusoids of 1–4 Hz with random
+/// phases and amplitudes summing to at most `amplitude_m`, so that scripted motions vary with a
+/// seed while staying smooth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tremor {
+    /// Largest displacement per axis (m).
+    pub amplitude_m: f64,
+    /// Seed of the phases, frequencies and amplitudes.
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TremorTerms {
+    /// (amplitude, angular frequency, phase) per axis and term.
+    terms: [[(f64, f64, f64); 3]; 3],
+}
+
+impl TremorTerms {
+    fn new(t: &Tremor) -> Self {
+        let mut rng = Rng::new(t.seed ^ 0x7E3A_0B5E);
+        let mut terms = [[(0.0, 0.0, 0.0); 3]; 3];
+        for axis in terms.iter_mut() {
+            let w: [f64; 3] = [rng.uniform(), rng.uniform(), rng.uniform()];
+            let total: f64 = w.iter().sum();
+            for (term, wk) in axis.iter_mut().zip(w) {
+                let f = rng.range(1.0, 4.0);
+                *term = (
+                    t.amplitude_m * wk / total,
+                    2.0 * std::f64::consts::PI * f,
+                    rng.range(0.0, std::f64::consts::TAU),
+                );
+            }
+        }
+        Self { terms }
+    }
+
+    fn at(&self, t: f64) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| {
+            self.terms[i]
+                .iter()
+                .map(|(a, w, p)| a * (w * t + p).sin())
+                .sum()
+        })
+    }
+}
+
 /// Timed waypoints; the hand is present from the first to the last.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HandTrajectory {
     points: Vec<(f64, Vector3<f64>, Join)>,
+    tremor: Option<TremorTerms>,
 }
 
 impl HandTrajectory {
     /// No hand at all.
     pub fn absent() -> Self {
-        Self { points: Vec::new() }
+        Self {
+            points: Vec::new(),
+            tremor: None,
+        }
+    }
+
+    /// The same trajectory with a seeded tremor on top.
+    pub fn with_tremor(mut self, tremor: &Tremor) -> Result<Self, HandError> {
+        non_negative("tremor.amplitude_m", tremor.amplitude_m)?;
+        self.tremor = Some(TremorTerms::new(tremor));
+        Ok(self)
     }
 
     /// Samples joined linearly (replay).
@@ -206,6 +264,7 @@ impl HandTrajectory {
                 .into_iter()
                 .map(|(t, p)| (t, p, Join::Linear))
                 .collect(),
+            tremor: None,
         }
     }
 
@@ -216,6 +275,10 @@ impl HandTrajectory {
         if t < first.0 || t > last.0 {
             return None;
         }
+        let tremor = self.tremor.map_or(Vector3::zeros(), |tr| tr.at(t));
+        if self.points.len() == 1 {
+            return Some(first.1 + tremor);
+        }
         let i = self
             .points
             .partition_point(|p| p.0 <= t)
@@ -223,14 +286,14 @@ impl HandTrajectory {
         let (t0, p0, _) = self.points[i - 1];
         let (t1, p1, join) = self.points[i];
         if t1 <= t0 {
-            return Some(p1);
+            return Some(p1 + tremor);
         }
         let x = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
         let s = match join {
             Join::Linear => x,
             Join::Ease => x * x * x * (10.0 - 15.0 * x + 6.0 * x * x),
         };
-        Some(p0 + (p1 - p0) * s)
+        Some(p0 + (p1 - p0) * s + tremor)
     }
 
     /// Time the hand enters and leaves, if it ever does.
@@ -499,7 +562,10 @@ impl HandMotion {
                 ));
             }
         };
-        Ok(HandTrajectory { points })
+        Ok(HandTrajectory {
+            points,
+            tremor: None,
+        })
     }
 }
 
@@ -652,6 +718,39 @@ mod tests {
         .unwrap();
         assert!(sf.peak_speed() > 1.5, "a dart is fast: {}", sf.peak_speed());
         assert!(HandMotion::Absent.build(&a, dir).unwrap().at(1.0).is_none());
+    }
+
+    #[test]
+    fn tremor_is_seeded_bounded_and_smooth() {
+        let base = HandMotion::RestOnPath {
+            at_s: 0.5,
+            height_m: 0.0,
+            arrive_s: 2.0,
+            hold_s: 3.0,
+        }
+        .build(&anchor(), Path::new("."))
+        .unwrap();
+        let tr = |seed| {
+            base.clone()
+                .with_tremor(&Tremor {
+                    amplitude_m: 0.01,
+                    seed,
+                })
+                .unwrap()
+        };
+        let (a, b, c) = (tr(1), tr(1), tr(2));
+        assert_eq!(a, b);
+        assert_ne!(a.at(3.0), c.at(3.0));
+        for k in 0..300 {
+            let t = 2.0 + k as f64 * 0.01;
+            let d = a.at(t).unwrap() - base.at(t).unwrap();
+            assert!(d.amax() <= 0.01 + 1e-12);
+        }
+        assert!(a.peak_speed() < base.peak_speed() + 3.0 * 0.01 * 2.0 * std::f64::consts::PI * 4.0);
+        assert!(
+            a.at(10.0).is_none(),
+            "tremor does not keep the hand in the cell"
+        );
     }
 
     #[test]

@@ -11,7 +11,7 @@ use planner::{PlannerConfig, TaskConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::CameraConfig;
-use crate::operator::{Anchor, HandMotion, HandTrajectory};
+use crate::operator::{Anchor, HandMotion, HandTrajectory, Tremor};
 
 /// A scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,6 +33,9 @@ pub struct Scenario {
     pub task: TaskConfig,
     /// The operator's hand.
     pub hand: HandMotion,
+    /// Optional seeded tremor on top of the hand's motion.
+    #[serde(default)]
+    pub hand_tremor: Option<Tremor>,
     /// The camera.
     #[serde(default)]
     pub camera: CameraConfig,
