@@ -1,4 +1,20 @@
-//! The 1 kHz robot bridge: setpoint filter, limits, watchdog and backends (DESIGN.md §5).
-//!
-//! Empty for now; it comes with the closed-loop issue.
+//! The 1 kHz robot bridge (DESIGN.md §5): a second-order filter that turns the planner's
+//! setpoints into a command stream inside the Panda's Cartesian limits, a watchdog on the
+//! setpoint and obstacle streams, an independent ISO/TS 15066 speed-and-separation monitor,
+//! input validation, and robot backends behind one trait (simulated Panda; real Panda through
+//! franka-rs behind the `franka` feature).
 #![forbid(unsafe_code)]
+
+pub mod backend;
+pub mod bridge;
+#[cfg(feature = "franka")]
+pub mod franka;
+pub mod limits;
+pub mod ssm;
+
+pub use backend::{Backend, BackendError, Measured, SimBackend};
+pub use bridge::{
+    Bridge, BridgeConfig, BridgeCounters, BridgeOutput, Mode, ObstacleIn, SetpointIn,
+};
+pub use limits::{Limits, Motion, SecondOrderFilter, Target};
+pub use ssm::{SsmConfig, SsmVerdict};

@@ -1,0 +1,302 @@
+//! The 1 kHz bridge cycle (read → update → write): newest setpoint in, validated and clamped;
+//! watchdog on the setpoint and obstacle streams; the ISO/TS 15066 monitor; the
+//! limit-respecting filter; a finite command out. Pure: time is passed in. Allocates nothing.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use sim_robot::to_matrix;
+
+use crate::limits::{Limits, Motion, SecondOrderFilter, Target};
+use crate::ssm::{SsmConfig, SsmVerdict};
+
+/// Bridge parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    /// Natural frequency of the second-order filter (rad/s).
+    pub omega: f64,
+    /// Limits of the commanded translation.
+    pub limits: Limits,
+    /// The limits must stay at most `(1 − panda_margin)` of the Panda's.
+    pub panda_margin: f64,
+    /// A setpoint older than this triggers the watchdog (s).
+    pub setpoint_timeout_s: f64,
+    /// An obstacle estimate older than this triggers the watchdog (s).
+    pub obstacle_timeout_s: f64,
+    /// Workspace box, lower corner (m).
+    pub workspace_min: [f64; 3],
+    /// Workspace box, upper corner (m).
+    pub workspace_max: [f64; 3],
+    /// Speed and separation monitoring.
+    pub ssm: SsmConfig,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        Self {
+            omega: 40.0,
+            limits: Limits::BRIDGE_DEFAULT,
+            panda_margin: 0.5,
+            setpoint_timeout_s: 0.05,
+            obstacle_timeout_s: 0.5,
+            // The dexterous region in front of the robot (flange pointing down): far enough
+            // from the base and from full extension that the joint limits hold at the bridge's
+            // Cartesian limits. The adversarial test drives every corner of it.
+            workspace_min: [0.35, -0.32, 0.25],
+            workspace_max: [0.56, 0.32, 0.45],
+            ssm: SsmConfig::default(),
+        }
+    }
+}
+
+impl BridgeConfig {
+    /// Check every field; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.omega.is_finite() && self.omega > 0.0) {
+            return Err("bridge.omega must be > 0".into());
+        }
+        if !(0.0..1.0).contains(&self.panda_margin) {
+            return Err("bridge.panda_margin must be in [0, 1)".into());
+        }
+        if !self.limits.within_panda(self.panda_margin) {
+            return Err(format!(
+                "bridge.limits must be positive and within (1 - panda_margin) = {} of the Panda's (1.7 m/s, 13 m/s², 6500 m/s³)",
+                1.0 - self.panda_margin
+            ));
+        }
+        for (f, v) in [
+            ("bridge.setpoint_timeout_s", self.setpoint_timeout_s),
+            ("bridge.obstacle_timeout_s", self.obstacle_timeout_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{f} must be > 0"));
+            }
+        }
+        let ok = (0..3).all(|i| {
+            self.workspace_min[i].is_finite()
+                && self.workspace_max[i].is_finite()
+                && self.workspace_min[i] < self.workspace_max[i]
+        });
+        if !ok {
+            return Err(
+                "bridge.workspace_min must be finite and below bridge.workspace_max".into(),
+            );
+        }
+        self.ssm.validate()
+    }
+}
+
+/// A planner setpoint as the bridge receives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetpointIn {
+    /// When the planner produced it (s).
+    pub stamp: f64,
+    /// Position (m).
+    pub position: Vector3<f64>,
+    /// Velocity (m/s).
+    pub velocity: Vector3<f64>,
+}
+
+/// The obstacle stream as the bridge receives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstacleIn {
+    /// When perception produced it (s).
+    pub stamp: f64,
+    /// Hand position if a hand is tracked (m).
+    pub hand: Option<Vector3<f64>>,
+}
+
+/// Why the bridge is not tracking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Following the planner.
+    Tracking,
+    /// Setpoints stale: controlled stop.
+    StaleSetpoint,
+    /// Obstacle stream stale: controlled stop.
+    StaleObstacle,
+    /// Inside the protective separation: controlled stop.
+    ProtectiveStop,
+}
+
+/// What the bridge counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BridgeCounters {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Setpoints refused as non-finite.
+    pub rejected_non_finite: u64,
+    /// Setpoints clamped into the workspace.
+    pub clamped_workspace: u64,
+    /// Entries into a watchdog stop.
+    pub watchdog_stops: u64,
+    /// Entries into a protective stop.
+    pub protective_stops: u64,
+    /// Commands that would not have been finite (must stay 0; the last command is held).
+    pub non_finite_commands: u64,
+}
+
+/// Output of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BridgeOutput {
+    /// `O_T_EE_c`, column-major, for the backend.
+    pub o_t_ee: [f64; 16],
+    /// Commanded translation state.
+    pub motion: Motion,
+    /// Mode this cycle.
+    pub mode: Mode,
+    /// The monitor's verdict, when enabled and a hand is tracked.
+    pub ssm: Option<SsmVerdict>,
+}
+
+/// The bridge.
+#[derive(Debug, Clone)]
+pub struct Bridge {
+    cfg: BridgeConfig,
+    filter: SecondOrderFilter,
+    orientation: UnitQuaternion<f64>,
+    motion: Motion,
+    setpoint: Option<SetpointIn>,
+    counters: BridgeCounters,
+    out: BridgeOutput,
+}
+
+impl Bridge {
+    /// A bridge at rest at the robot's measured pose (its orientation is held).
+    pub fn new(cfg: BridgeConfig, measured: &Isometry3<f64>) -> Result<Self, String> {
+        cfg.validate()?;
+        let motion = Motion::rest(measured.translation.vector);
+        Ok(Self {
+            filter: SecondOrderFilter {
+                omega: cfg.omega,
+                limits: cfg.limits,
+            },
+            orientation: measured.rotation,
+            motion,
+            setpoint: None,
+            counters: BridgeCounters::default(),
+            out: BridgeOutput {
+                o_t_ee: to_matrix(measured),
+                motion,
+                mode: Mode::StaleSetpoint,
+                ssm: None,
+            },
+            cfg,
+        })
+    }
+
+    /// Configuration.
+    pub fn config(&self) -> &BridgeConfig {
+        &self.cfg
+    }
+
+    /// Counters.
+    pub fn counters(&self) -> &BridgeCounters {
+        &self.counters
+    }
+
+    /// The last output.
+    pub fn last(&self) -> &BridgeOutput {
+        &self.out
+    }
+
+    fn accept(&mut self, sp: &SetpointIn) {
+        let finite = sp.stamp.is_finite()
+            && sp
+                .position
+                .iter()
+                .chain(sp.velocity.iter())
+                .all(|v| v.is_finite());
+        if !finite {
+            self.counters.rejected_non_finite += 1;
+            return;
+        }
+        if self.setpoint.is_some_and(|s| sp.stamp < s.stamp) {
+            return; // older than what we have
+        }
+        let (lo, hi) = (
+            Vector3::from(self.cfg.workspace_min),
+            Vector3::from(self.cfg.workspace_max),
+        );
+        let clamped = sp.position.zip_zip_map(&lo, &hi, |v, l, h| v.clamp(l, h));
+        let mut s = *sp;
+        if clamped != sp.position {
+            self.counters.clamped_workspace += 1;
+            s.position = clamped;
+            s.velocity = Vector3::zeros();
+        }
+        self.setpoint = Some(s);
+    }
+
+    /// One 1 ms cycle at time `now` with the newest setpoint and obstacle messages (if any).
+    pub fn cycle(
+        &mut self,
+        now: f64,
+        setpoint: Option<&SetpointIn>,
+        obstacle: Option<&ObstacleIn>,
+        dt: f64,
+    ) -> &BridgeOutput {
+        self.counters.cycles += 1;
+        if let Some(sp) = setpoint {
+            self.accept(sp);
+        }
+        let stale_sp = self
+            .setpoint
+            .is_none_or(|s| now - s.stamp > self.cfg.setpoint_timeout_s);
+        let stale_obs = obstacle
+            .is_none_or(|o| !o.stamp.is_finite() || now - o.stamp > self.cfg.obstacle_timeout_s);
+        let ssm = match (self.cfg.ssm.enabled, obstacle.and_then(|o| o.hand)) {
+            (true, Some(h)) if h.iter().all(|v| v.is_finite()) => {
+                Some(self.cfg.ssm.evaluate(&h, &self.motion.p, &self.motion.v))
+            }
+            _ => None,
+        };
+        let mode = if stale_sp {
+            Mode::StaleSetpoint
+        } else if stale_obs {
+            Mode::StaleObstacle
+        } else if ssm.is_some_and(|v| v.protective_stop) {
+            Mode::ProtectiveStop
+        } else {
+            Mode::Tracking
+        };
+        if mode != self.out.mode {
+            match mode {
+                Mode::StaleSetpoint | Mode::StaleObstacle if self.out.mode == Mode::Tracking => {
+                    self.counters.watchdog_stops += 1
+                }
+                Mode::ProtectiveStop => self.counters.protective_stops += 1,
+                _ => {}
+            }
+        }
+        let target = match (mode, self.setpoint) {
+            (Mode::Tracking, Some(s)) => Target::Track(s.position, s.velocity),
+            _ => Target::Stop,
+        };
+        let scale = ssm.map_or(1.0, |v| v.speed_scale);
+        let next = self.filter.step(&self.motion, target, scale, dt);
+        if next
+            .p
+            .iter()
+            .chain(next.v.iter())
+            .chain(next.a.iter())
+            .all(|v| v.is_finite())
+        {
+            self.motion = next;
+        } else {
+            // Cannot happen with finite inputs; hold the last command rather than send garbage.
+            self.counters.non_finite_commands += 1;
+            self.motion = Motion::rest(self.motion.p);
+        }
+        self.out = BridgeOutput {
+            o_t_ee: to_matrix(&Isometry3::from_parts(
+                Translation3::from(self.motion.p),
+                self.orientation,
+            )),
+            motion: self.motion,
+            mode,
+            ssm,
+        };
+        &self.out
+    }
+}

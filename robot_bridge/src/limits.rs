@@ -1,0 +1,213 @@
+//! Cartesian limits of the commanded stream and the filter that keeps a setpoint stream inside
+//! them (DESIGN.md §5).
+//!
+//! The filter is a critically damped second-order system (natural frequency `omega`) pulling
+//! the commanded position towards the setpoint with the setpoint's velocity as feed-forward:
+//! `a* = omega² (p_sp − p) + 2 omega (v_sp − v)`, written as `2 omega (v_des − v)` with the pull
+//! term of `v_des` capped at `sqrt(a_max |e|)` (braking at half the acceleration limit), so that
+//! a far or teleporting setpoint is approached without overshoot. Each 1 ms the candidate acceleration is
+//! clamped, in this order, by norm to `a_max`; so that the next velocity stays within the
+//! (possibly scaled) `v_max`, with the outward acceleration bounded so that it can be taken
+//! back to zero within the jerk limit before the velocity limit is reached (about
+//! `sqrt(2 j_max (v_max − |v|))`, exactly for the 1 ms steps); and its change by norm to
+//! `j_max dt`. Then the state is
+//! integrated twice. Translation only: the orientation is held at the task's.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use sim_robot::panda::TRANS_LIMITS;
+
+/// Limits of the commanded translation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Speed (m/s).
+    pub v_max: f64,
+    /// Acceleration (m/s²).
+    pub a_max: f64,
+    /// Jerk (m/s³).
+    pub j_max: f64,
+}
+
+impl Limits {
+    /// The Panda's Cartesian translation limits.
+    pub const PANDA: Self = Self {
+        v_max: TRANS_LIMITS[0],
+        a_max: TRANS_LIMITS[1],
+        j_max: TRANS_LIMITS[2],
+    };
+
+    /// Defaults of the bridge: a collaborative speed of 0.5 m/s, 1 m/s² and 250 m/s³. Far
+    /// inside the Panda's Cartesian limits, because the joint limits bind first: with the arm
+    /// folded (EE low and near the base) joint 2's 7.5 rad/s² is reached at about 2 m/s² of
+    /// Cartesian acceleration (found by the adversarial test), so we keep a factor of two. The
+    /// task itself needs about 0.2 m/s².
+    pub const BRIDGE_DEFAULT: Self = Self {
+        v_max: 0.5,
+        a_max: 1.0,
+        j_max: 250.0,
+    };
+
+    /// Every limit scaled by `k`.
+    pub fn scaled(&self, k: f64) -> Self {
+        Self {
+            v_max: self.v_max * k,
+            a_max: self.a_max * k,
+            j_max: self.j_max * k,
+        }
+    }
+
+    /// True if each limit is positive and at most `(1 − margin)` of the Panda's.
+    pub fn within_panda(&self, margin: f64) -> bool {
+        let p = Self::PANDA.scaled(1.0 - margin);
+        [self.v_max, self.a_max, self.j_max]
+            .iter()
+            .all(|v| v.is_finite() && *v > 0.0)
+            && self.v_max <= p.v_max
+            && self.a_max <= p.a_max
+            && self.j_max <= p.j_max
+    }
+}
+
+/// State of the commanded translation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Position (m).
+    pub p: Vector3<f64>,
+    /// Velocity (m/s).
+    pub v: Vector3<f64>,
+    /// Acceleration (m/s²).
+    pub a: Vector3<f64>,
+}
+
+impl Motion {
+    /// At rest at `p`.
+    pub fn rest(p: Vector3<f64>) -> Self {
+        Self {
+            p,
+            v: Vector3::zeros(),
+            a: Vector3::zeros(),
+        }
+    }
+}
+
+fn clamp_norm(x: Vector3<f64>, max: f64) -> Vector3<f64> {
+    let n = x.norm();
+    if n > max && n > 0.0 { x * (max / n) } else { x }
+}
+
+/// What the filter should do this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Target {
+    /// Track this setpoint (position, feed-forward velocity).
+    Track(Vector3<f64>, Vector3<f64>),
+    /// Come to rest as fast as the limits allow.
+    Stop,
+}
+
+/// The critically damped, limit-respecting second-order filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SecondOrderFilter {
+    /// Natural frequency (rad/s).
+    pub omega: f64,
+    /// Limits it keeps.
+    pub limits: Limits,
+}
+
+impl SecondOrderFilter {
+    /// One step of `dt` towards `target` with the speed limit scaled by `v_scale ∈ [0, 1]`.
+    pub fn step(&self, m: &Motion, target: Target, v_scale: f64, dt: f64) -> Motion {
+        let Limits {
+            v_max,
+            a_max,
+            j_max,
+        } = self.limits;
+        let v_lim = v_max * v_scale.clamp(0.0, 1.0);
+        let w = self.omega;
+        let mut a = match target {
+            Target::Track(p_sp, v_sp) => {
+                // a* = omega² e + 2 omega (v_sp − v) = 2 omega (v_des − v) with
+                // v_des = v_sp + (omega / 2) e; the pull towards the setpoint is capped at the
+                // speed from which half the acceleration limit stops within |e|, so a far
+                // setpoint is approached without overshoot.
+                let e = p_sp - m.p;
+                let dist = e.norm();
+                let pull = if dist > 1e-12 {
+                    e * ((0.5 * w).min((a_max / dist).sqrt()))
+                } else {
+                    Vector3::zeros()
+                };
+                (clamp_norm(v_sp + pull, v_lim) - m.v) * (2.0 * w)
+            }
+            // Brake along the velocity; the jerk limit below shapes it.
+            Target::Stop => -m.v / dt,
+        };
+        a = clamp_norm(a, a_max);
+        // Velocity: stay within v_lim next step, and never accelerate outwards faster than can be
+        // undone within the jerk limit before reaching it.
+        let speed = m.v.norm();
+        if speed > 1e-12 {
+            let dir = m.v / speed;
+            let out = a.dot(&dir);
+            let room = (v_lim - speed).max(0.0);
+            // Taking an outward acceleration `a` back to zero at `j_max dt` per step adds about
+            // `a²/(2 j) + 3 a dt / 2` of speed; keep that within the room left.
+            let h = 1.5 * dt;
+            let max_out = j_max * ((h * h + 2.0 * room / j_max).sqrt() - h);
+            if out > max_out {
+                a -= dir * (out - max_out);
+            }
+        }
+        let v_next = m.v + a * dt;
+        if v_next.norm() > v_lim {
+            a = clamp_norm((clamp_norm(v_next, v_lim) - m.v) / dt, a_max);
+        }
+        // Jerk.
+        let a = m.a + clamp_norm(a - m.a, j_max * dt);
+        let v = m.v + a * dt;
+        // When stopping, land exactly at rest once the velocity is tiny.
+        let (v, a) =
+            if matches!(target, Target::Stop) && v.norm() < 1e-9 && m.a.norm() <= j_max * dt {
+                (Vector3::zeros(), Vector3::zeros())
+            } else {
+                (v, a)
+            };
+        Motion {
+            p: m.p + m.v * dt + a * (0.5 * dt * dt),
+            v,
+            a,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_inside_the_panda_limits() {
+        assert!(Limits::BRIDGE_DEFAULT.within_panda(0.5));
+        assert!(!Limits::PANDA.within_panda(0.1));
+    }
+
+    #[test]
+    fn a_teleporting_setpoint_is_followed_within_the_limits() {
+        let f = SecondOrderFilter {
+            omega: 30.0,
+            limits: Limits::BRIDGE_DEFAULT,
+        };
+        let mut m = Motion::rest(Vector3::zeros());
+        let goal = Vector3::new(0.3, -0.2, 0.1);
+        let dt = 1e-3;
+        let mut prev = m;
+        for _ in 0..5000 {
+            m = f.step(&m, Target::Track(goal, Vector3::zeros()), 1.0, dt);
+            let l = f.limits;
+            assert!(m.v.norm() <= l.v_max * (1.0 + 1e-6), "{}", m.v.norm());
+            assert!(m.a.norm() <= l.a_max * (1.0 + 1e-9));
+            assert!((m.a - prev.a).norm() / dt <= l.j_max * (1.0 + 1e-9));
+            prev = m;
+        }
+        assert!((m.p - goal).norm() < 1e-6 && m.v.norm() < 1e-6);
+    }
+}

@@ -1,0 +1,181 @@
+//! ISO/TS 15066 speed and separation monitoring, an independent layer between the planner and
+//! the backend (DESIGN.md §5.2). It can only slow or stop the robot.
+//!
+//! Protective separation `S_p = S_h + S_r + S_s + C + Z_d + Z_r` with `S_h = v_h (T_r + T_s)`,
+//! `S_r = v_r T_r`, `S_s = v_r T_s / 2` (a linear stop from `v_r` over `T_s`), `v_r` the robot's
+//! speed towards the hand, `v_h = 2.0 m/s` within 0.5 m and 1.6 m/s beyond. Inside `S_p`: a
+//! protective stop. Outside it the speed towards the hand is limited to
+//! `v_allowed = sqrt((a T_r)² + 2 a d_free) − a T_r`, `d_free = d − S_h − C − Z_d − Z_r`: the speed
+//! from which the robot, braking at `a` after `T_r`, stops within the free distance.
+//!
+//! The Panda's stopping time is not published: `stopping_time_s` is an explicit parameter
+//! (default 0.3 s: stopping the task's 0.28 m/s at the bridge's 1 m/s² takes 0.28 s).
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the monitor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SsmConfig {
+    /// Switch: off measures the planner alone (the paper's method), on adds the monitor.
+    pub enabled: bool,
+    /// Reaction time `T_r` of the whole chain: camera, perception, bridge (s).
+    pub reaction_time_s: f64,
+    /// Robot stopping time `T_s` (s; not published for the Panda).
+    pub stopping_time_s: f64,
+    /// Braking deceleration `a` used for the allowed speed (m/s²).
+    pub braking_decel: f64,
+    /// Intrusion distance `C` (m).
+    pub intrusion_m: f64,
+    /// Sensor position uncertainty `Z_d` (m).
+    pub sensor_uncertainty_m: f64,
+    /// Robot position uncertainty `Z_r` (m).
+    pub robot_uncertainty_m: f64,
+    /// Hand speed within 0.5 m (m/s).
+    pub hand_speed_near: f64,
+    /// Hand speed beyond 0.5 m (m/s).
+    pub hand_speed_far: f64,
+}
+
+impl Default for SsmConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            reaction_time_s: 0.1,
+            stopping_time_s: 0.3,
+            braking_decel: 1.0,
+            intrusion_m: 0.05,
+            sensor_uncertainty_m: 0.02,
+            robot_uncertainty_m: 0.005,
+            hand_speed_near: 2.0,
+            hand_speed_far: 1.6,
+        }
+    }
+}
+
+/// Verdict of one evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SsmVerdict {
+    /// Hand-to-EE distance (m).
+    pub separation: f64,
+    /// Protective separation `S_p` (m).
+    pub protective_separation: f64,
+    /// Factor on the robot's speed limit, in [0, 1].
+    pub speed_scale: f64,
+    /// Inside `S_p`.
+    pub protective_stop: bool,
+}
+
+impl SsmConfig {
+    /// Check the parameters; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let checks = [
+            ("ssm.reaction_time_s", self.reaction_time_s),
+            ("ssm.stopping_time_s", self.stopping_time_s),
+            ("ssm.intrusion_m", self.intrusion_m),
+            ("ssm.sensor_uncertainty_m", self.sensor_uncertainty_m),
+            ("ssm.robot_uncertainty_m", self.robot_uncertainty_m),
+        ];
+        if let Some((f, _)) = checks.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            return Err(format!("{f} must be >= 0"));
+        }
+        for (f, v) in [
+            ("ssm.braking_decel", self.braking_decel),
+            ("ssm.hand_speed_near", self.hand_speed_near),
+            ("ssm.hand_speed_far", self.hand_speed_far),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{f} must be > 0"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluate for a hand at `hand` and the robot at `p` moving at `v`.
+    pub fn evaluate(&self, hand: &Vector3<f64>, p: &Vector3<f64>, v: &Vector3<f64>) -> SsmVerdict {
+        let e = hand - p;
+        let d = e.norm();
+        let towards = if d > 1e-9 {
+            v.dot(&(e / d)).max(0.0)
+        } else {
+            v.norm()
+        };
+        let v_h = if d <= 0.5 {
+            self.hand_speed_near
+        } else {
+            self.hand_speed_far
+        };
+        let (tr, ts) = (self.reaction_time_s, self.stopping_time_s);
+        let fixed = v_h * (tr + ts)
+            + self.intrusion_m
+            + self.sensor_uncertainty_m
+            + self.robot_uncertainty_m;
+        let s_p = fixed + towards * tr + towards * ts / 2.0;
+        let free = d - fixed;
+        let a = self.braking_decel;
+        let allowed = if free <= 0.0 {
+            0.0
+        } else {
+            ((a * tr).powi(2) + 2.0 * a * free).sqrt() - a * tr
+        };
+        let speed_scale = if towards > 1e-9 {
+            (allowed / towards).min(1.0)
+        } else {
+            1.0
+        };
+        SsmVerdict {
+            separation: d,
+            protective_separation: s_p,
+            speed_scale: if d < s_p { 0.0 } else { speed_scale },
+            protective_stop: d < s_p,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn far_hand_is_free_near_hand_stops() {
+        let c = SsmConfig::default();
+        let v = Vector3::new(0.3, 0.0, 0.0);
+        let far = c.evaluate(&Vector3::new(2.0, 0.0, 0.0), &Vector3::zeros(), &v);
+        assert_eq!(far.speed_scale, 1.0);
+        assert!(!far.protective_stop);
+        let near = c.evaluate(&Vector3::new(0.3, 0.0, 0.0), &Vector3::zeros(), &v);
+        assert!(near.protective_stop && near.speed_scale == 0.0);
+        // At rest with the hand 0.8 m away: S_p = 1.6 (0.4) + 0.075 = 0.715 m.
+        let rest = c.evaluate(
+            &Vector3::new(0.8, 0.0, 0.0),
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+        );
+        assert!((rest.protective_separation - 0.715).abs() < 1e-12 && !rest.protective_stop);
+    }
+
+    #[test]
+    fn moving_away_is_never_limited_and_the_scale_only_falls_as_the_hand_nears() {
+        let c = SsmConfig::default();
+        let away = c.evaluate(
+            &Vector3::new(-1.0, 0.0, 0.0),
+            &Vector3::zeros(),
+            &Vector3::new(0.5, 0.0, 0.0),
+        );
+        assert_eq!(away.speed_scale, 1.0);
+        let mut last = 1.0;
+        for i in 0..100 {
+            let d = 1.5 - i as f64 * 0.01;
+            let s = c
+                .evaluate(
+                    &Vector3::new(d, 0.0, 0.0),
+                    &Vector3::zeros(),
+                    &Vector3::new(0.5, 0.0, 0.0),
+                )
+                .speed_scale;
+            assert!(s <= last + 1e-12 && (0.0..=1.0).contains(&s));
+            last = s;
+        }
+    }
+}
