@@ -2,4 +2,9 @@
 #![forbid(unsafe_code)]
 
 pub mod atomic_file;
+pub mod baselines;
+pub mod eval;
+pub mod metrics;
 pub mod plan;
+pub mod report;
+pub mod sim;

@@ -5,7 +5,10 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use launch::baselines::Controller;
 use launch::plan::{self, PlanFile, PlanOptions, ScriptedObstacle};
+use launch::sim::SimOptions;
+use sim_robot::scenario::Scenario;
 
 #[derive(Parser)]
 #[command(
@@ -42,7 +45,59 @@ enum Command {
         #[arg(long, default_value_t = 120.0)]
         max_duration: f64,
     },
+    /// Run the simulated cell, perception, planner, bridge and simulated Panda in one process
+    /// under a virtual clock, and print the metrics. Default: the hand-above-EE scenario.
+    Sim {
+        /// Scenario file.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Blend knob xi, replacing the scenario's.
+        #[arg(long)]
+        xi: Option<f64>,
+        /// Controller.
+        #[arg(long, value_enum, default_value_t = Controller::BsplineHmm)]
+        controller: Controller,
+        /// Seed, replacing the scenario's.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Switch the ISO/TS 15066 monitor in the bridge on.
+        #[arg(long)]
+        ssm: bool,
+        /// Print one JSON object with the metrics on standard output.
+        #[arg(long)]
+        json: bool,
+        /// Write trace.csv and Figure 9 style plots (SVG) into this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run every scenario of a folder for each controller and xi, and print the aggregated table.
+    Eval {
+        /// Folder of scenario files.
+        #[arg(long, default_value = "sim_robot/scenarios")]
+        suite: PathBuf,
+        /// xi values for bspline-hmm (comma separated).
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1.0, 0.0, 0.5])]
+        xi: Vec<f64>,
+        /// Controllers (comma separated).
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = vec![Controller::BsplineHmm])]
+        controller: Vec<Controller>,
+        /// Seeds per scenario.
+        #[arg(long, default_value_t = 1)]
+        seeds: u64,
+        /// Switch the ISO/TS 15066 monitor on.
+        #[arg(long)]
+        ssm: bool,
+        /// Worker threads.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
+
+/// The built-in default scenario of `hrc sim`.
+const DEFAULT_SCENARIO: &str = include_str!("../../sim_robot/scenarios/02_hand_above_ee.toml");
 
 fn parse_point(s: &str) -> Result<[f64; 3], String> {
     let v: Vec<f64> = s
@@ -124,6 +179,114 @@ fn run(cli: Cli) -> Result<()> {
                 tracing::warn!(
                     "the task did not complete within {max_duration} s: the obstacle blocked it"
                 );
+            }
+            Ok(())
+        }
+        Command::Sim {
+            scenario,
+            xi,
+            controller,
+            seed,
+            ssm,
+            json,
+            out,
+        } => {
+            let (sc, dir) = match &scenario {
+                Some(p) => (
+                    Scenario::load(p)?,
+                    p.parent().map(PathBuf::from).unwrap_or_default(),
+                ),
+                None => (
+                    Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")?,
+                    PathBuf::from("."),
+                ),
+            };
+            if let Some(x) = xi
+                && !(0.0..=1.0).contains(&x)
+            {
+                anyhow::bail!("--xi must be in [0, 1], got {x}");
+            }
+            let opts = SimOptions {
+                controller,
+                xi,
+                seed,
+                ssm,
+                trace_every: if out.is_some() { 10 } else { 1000 },
+                ..SimOptions::default()
+            };
+            let wall = std::time::Instant::now();
+            let run = launch::sim::run(&sc, &dir, &opts)?;
+            let wall_s = wall.elapsed().as_secs_f64();
+            if let Some(d) = &out {
+                launch::report::write(&run, d)?;
+                tracing::info!("trace and plots written to {}", d.display());
+            }
+            tracing::info!(
+                scenario = sc.name,
+                controller = controller.name(),
+                simulated_s = run.simulated_s,
+                wall_s,
+                real_time_factor = run.simulated_s / wall_s,
+                passed = run.passed,
+                "simulation finished"
+            );
+            if json {
+                println!("{}", serde_json::to_string(&run.metrics)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&run.metrics)?);
+                println!("passed: {}", run.passed);
+            }
+            Ok(())
+        }
+        Command::Eval {
+            suite,
+            xi,
+            controller,
+            seeds,
+            ssm,
+            threads,
+            json,
+        } => {
+            let scenarios = Scenario::load_suite(&suite)?;
+            anyhow::ensure!(
+                !scenarios.is_empty(),
+                "no scenario files in {}",
+                suite.display()
+            );
+            if let Some(x) = xi.iter().find(|x| !(0.0..=1.0).contains(*x)) {
+                anyhow::bail!("--xi values must be in [0, 1], got {x}");
+            }
+            let mut configs = Vec::new();
+            for c in &controller {
+                if *c == Controller::BsplineHmm {
+                    configs.extend(xi.iter().map(|&x| launch::eval::Config {
+                        controller: *c,
+                        xi: Some(x),
+                        ssm,
+                    }));
+                } else {
+                    configs.push(launch::eval::Config {
+                        controller: *c,
+                        xi: None,
+                        ssm,
+                    });
+                }
+            }
+            let mut rows = Vec::new();
+            for cfg in configs {
+                let row = launch::eval::evaluate(&scenarios, cfg, seeds, threads)?;
+                tracing::info!(
+                    controller = row.controller,
+                    xi = row.xi,
+                    speedup = row.speedup,
+                    "evaluated"
+                );
+                rows.push(row);
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                print!("{}", launch::eval::table(&rows));
             }
             Ok(())
         }

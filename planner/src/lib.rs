@@ -90,6 +90,12 @@ pub enum PlannerError {
     /// Forward filtering needs the measured EE position.
     #[error("state_source = \"filter\" needs the measured EE position")]
     MissingRobotPosition,
+    /// The external cap on alpha is not a finite number.
+    #[error("alpha cap {cap} is not a finite number")]
+    InvalidAlphaCap {
+        /// Given.
+        cap: f64,
+    },
     /// The step length is not a positive finite number.
     #[error("step length dt = {dt} is not a positive finite number")]
     InvalidDt {

@@ -290,7 +290,23 @@ impl Planner {
         robot: &RobotInput,
         dt: f64,
     ) -> Result<&Setpoint, PlannerError> {
+        self.step_capped(obstacles, robot, dt, 1.0)
+    }
+
+    /// [`Planner::step`] with `alpha` additionally capped at `alpha_cap ∈ [0, 1]`: how an outer
+    /// layer (a baseline controller, a safety monitor) slows the robot along the same path and
+    /// timing. The cap goes through the same rate limits as the planner's own `alpha`.
+    pub fn step_capped(
+        &mut self,
+        obstacles: &[ObstaclePoint],
+        robot: &RobotInput,
+        dt: f64,
+        alpha_cap: f64,
+    ) -> Result<&Setpoint, PlannerError> {
         let t0 = Instant::now();
+        if !alpha_cap.is_finite() {
+            return Err(PlannerError::InvalidAlphaCap { cap: alpha_cap });
+        }
         self.validate_inputs(obstacles, robot, dt)?;
         let n = self.nominal.len();
         let hand = self.hand_cov();
@@ -393,7 +409,7 @@ impl Planner {
         } else {
             alpha_hat
         };
-        let target = blend_alpha(alpha_hat, self.cfg.xi);
+        let target = blend_alpha(alpha_hat, self.cfg.xi).min(alpha_cap.clamp(0.0, 1.0));
         let prev = self.alpha;
         self.alpha = if target < prev {
             target.max(prev - self.cfg.alpha_fall_per_s * dt)

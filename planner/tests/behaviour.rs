@@ -351,3 +351,27 @@ fn velocity_and_acceleration_are_the_derivatives_of_position() {
         );
     }
 }
+
+#[test]
+fn an_external_cap_slows_the_robot_along_the_same_path() {
+    let mut free = planner(0.5);
+    let mut capped = planner(0.5);
+    for _ in 0..2000 {
+        free.step(&[], &RobotInput::default(), DT).unwrap();
+        capped
+            .step_capped(&[], &RobotInput::default(), DT, 0.5)
+            .unwrap();
+    }
+    assert_eq!(capped.last().alpha, 0.5);
+    assert!(capped.last().progress < free.last().progress);
+    let on_path = nominal_point(&capped, capped.last().s);
+    assert!((capped.last().position - on_path).norm() < 1e-12);
+    let stopped = capped.last().clone();
+    for _ in 0..500 {
+        capped
+            .step_capped(&[], &RobotInput::default(), DT, 0.0)
+            .unwrap();
+    }
+    assert_eq!(capped.last().alpha, 0.0);
+    assert!((capped.last().progress - stopped.progress) < 0.01);
+}

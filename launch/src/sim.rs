@@ -1,0 +1,331 @@
+//! `hrc sim`: the simulated cell, perception, planner, bridge and simulated Panda in lockstep
+//! under a virtual clock — the same stage objects the processes use, stepped by direct calls.
+//!
+//! One tick is 1 ms: (1) the true hand at `t`; the camera exposes the frames due and delivers
+//! the observations whose latency has passed, into the tracker; (2) every `planner_period_s`
+//! the tracker's estimate (with predictions) goes to the controller, which produces a setpoint;
+//! (3) the bridge runs its 1 kHz cycle and the simulated Panda executes the command; (4) the
+//! metrics see the true hand and the measured EE. Deterministic: no wall clock enters the loop
+//! (only the planner's own compute-time measurement, which feeds nothing back).
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use nalgebra::{Matrix3, Vector3};
+use perception::{ObstacleEstimate, TrackStatus, Tracker};
+use planner::{ObstaclePoint, Planner, RobotInput};
+use robot_bridge::{
+    Backend, Bridge, BridgeConfig, Limits, Mode, ObstacleIn, SetpointIn, SimBackend, SsmConfig,
+};
+use sim_robot::PandaConfig;
+use sim_robot::camera::SimCamera;
+use sim_robot::scenario::Scenario;
+
+use crate::baselines::{self, Controller};
+use crate::metrics::{MetricsBuilder, RunMetrics};
+
+/// Options of one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Controller.
+    pub controller: Controller,
+    /// Replace the scenario's `planner.xi`.
+    pub xi: Option<f64>,
+    /// Replace the scenario's seed.
+    pub seed: Option<u64>,
+    /// Switch the ISO/TS 15066 monitor in the bridge on.
+    pub ssm: bool,
+    /// Planner period (s).
+    pub planner_period_s: f64,
+    /// A lost track keeps the planner cautious (its last estimate is used) for this long (s).
+    pub lost_hold_s: f64,
+    /// Keep a trace row every this many ticks (0: no trace).
+    pub trace_every: usize,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            controller: Controller::BsplineHmm,
+            xi: None,
+            seed: None,
+            ssm: false,
+            planner_period_s: 0.005,
+            lost_hold_s: 1.0,
+            trace_every: 10,
+        }
+    }
+}
+
+/// One row of the trace.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceRow {
+    /// Time (s).
+    pub t: f64,
+    /// Measured EE (flange) position (m).
+    pub ee: Vector3<f64>,
+    /// Planner setpoint (m).
+    pub setpoint: Vector3<f64>,
+    /// True hand, if in the cell (m).
+    pub hand: Option<Vector3<f64>>,
+    /// Estimated hand, if tracked (m).
+    pub hand_est: Option<Vector3<f64>>,
+    /// Speed scale.
+    pub alpha: f64,
+    /// HMM state.
+    pub state: usize,
+    /// Bridge mode.
+    pub mode: Mode,
+}
+
+/// Result of a run.
+#[derive(Debug, Clone)]
+pub struct SimRun {
+    /// The metrics (DESIGN §7).
+    pub metrics: RunMetrics,
+    /// Whether the run counts as passed: safe, and done within the budget after the hand left.
+    pub passed: bool,
+    /// Trace rows.
+    pub trace: Vec<TraceRow>,
+    /// The nominal path, sampled (for plots).
+    pub nominal_path: Vec<Vector3<f64>>,
+    /// Simulated seconds.
+    pub simulated_s: f64,
+}
+
+fn obstacle_points(est: &ObstacleEstimate, out: &mut Vec<ObstaclePoint>) {
+    out.clear();
+    out.push(ObstaclePoint {
+        mean: est.mean,
+        cov: est.cov,
+    });
+    for p in est.predictions() {
+        out.push(ObstaclePoint {
+            mean: p.mean,
+            cov: p.cov,
+        });
+    }
+}
+
+/// A simulated Panda whose flange is at `p` with the ready pose's orientation.
+pub fn start_config(p: &Vector3<f64>) -> Result<PandaConfig> {
+    use sim_robot::kinematics::{IkSettings, Joints, flange_pose, solve_ik};
+    let home = Joints::from_row_slice(&sim_robot::panda::Q_HOME);
+    let ready = flange_pose(&home);
+    let target = nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(*p), ready.rotation);
+    let mut q = home;
+    // Walk there in 1 mm steps so the solution stays on the ready pose's branch.
+    let steps = ((p - ready.translation.vector).norm() / 1e-3)
+        .ceil()
+        .max(1.0) as usize;
+    for k in 1..=steps {
+        let x = k as f64 / steps as f64;
+        let via = nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::from(ready.translation.vector.lerp(p, x)),
+            ready.rotation,
+        );
+        q = solve_ik(&via, &q, Some(0.0), &IkSettings::default()).q;
+    }
+    let sol = solve_ik(
+        &target,
+        &q,
+        Some(0.0),
+        &IkSettings {
+            max_iterations: 50,
+            ..IkSettings::default()
+        },
+    );
+    if sol.position_error > 1e-6 {
+        bail!("the task's first point {p:?} is out of the robot's reach");
+    }
+    let mut q_initial = [0.0; 7];
+    q_initial.copy_from_slice(sol.q.as_slice());
+    Ok(PandaConfig {
+        q_initial,
+        ..PandaConfig::default()
+    })
+}
+
+fn finite_cov(c: &Matrix3<f64>) -> bool {
+    c.iter().all(|v| v.is_finite())
+}
+
+/// Run a scenario (its file's folder resolves replay files).
+pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> {
+    let dt = 1e-3;
+    let mut planner_cfg = sc.planner.clone();
+    if let Some(xi) = opts.xi {
+        planner_cfg.xi = xi;
+    }
+    planner_cfg.validate().context("planner settings")?;
+    let seed = opts.seed.unwrap_or(sc.seed);
+    let hand = sc.hand_trajectory(base_dir).map_err(anyhow::Error::msg)?;
+    let mut camera = SimCamera::new(sc.camera, seed);
+    let mut tracker = Tracker::new(sc.perception.clone())?;
+    let mut planner = Planner::new(planner_cfg, sc.task.clone())?;
+    // The robot starts at rest on the task's first point (flange pointing down, as in the ready
+    // pose), the joints found by inverse kinematics from the ready pose.
+    let first = planner.last().position;
+    let mut robot = SimBackend::new(start_config(&first)?);
+    let start = robot.read()?.pose;
+    let bridge_cfg = BridgeConfig {
+        ssm: SsmConfig {
+            enabled: opts.ssm,
+            ..SsmConfig::default()
+        },
+        ..BridgeConfig::default()
+    };
+    let mut bridge = Bridge::new(bridge_cfg, &start).map_err(anyhow::Error::msg)?;
+    let ticks_per_plan = ((opts.planner_period_s / dt).round() as usize).max(1);
+    let plan_dt = ticks_per_plan as f64 * dt;
+    let basis = planner.basis().clone();
+    let nominal_ctrl = planner.nominal_control_points().to_vec();
+    let nominal_path: Vec<Vector3<f64>> = (0..=400)
+        .map(|i| basis.eval(&nominal_ctrl, i as f64 / 400.0).p)
+        .collect();
+    let mut metrics = MetricsBuilder::new(
+        &nominal_path,
+        basis.arc_length(&nominal_ctrl),
+        sc.nominal_task_time_s(),
+    );
+    let mut baseline = baselines::State::default();
+    let mut obstacles: Vec<ObstaclePoint> = Vec::with_capacity(16);
+    let mut lost_since: Option<f64> = None;
+    let mut last_valid: Option<ObstacleEstimate> = None;
+    let mut trace = Vec::new();
+    let max_ticks = (sc.max_duration_s / dt).round() as usize;
+    let mut done_at: Option<f64> = None;
+    let mut ee = start.translation.vector;
+    let mut setpoint = baselines::Output::from(planner.last());
+    let mut last_est: Option<ObstacleEstimate> = None;
+    let mut last_cmd = bridge.last().motion;
+    let mut ticks = 0;
+    for k in 0..max_ticks {
+        ticks = k + 1;
+        let t = k as f64 * dt;
+        let hand_now = hand.at(t);
+        while let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
+            let _ = tracker.observe(&d.obs, t); // refused input is counted by the tracker
+        }
+        let mut new_setpoint = None;
+        if k % ticks_per_plan == 0 {
+            let est = tracker.estimate(t)?;
+            // What the controller may treat as the hand: a valid or coasting track; a lost track
+            // for lost_hold_s (a hand that vanished near the robot is not "no hand").
+            let usable = match est.status {
+                TrackStatus::Valid | TrackStatus::Coasting => {
+                    lost_since = None;
+                    last_valid = Some(est);
+                    Some(est)
+                }
+                TrackStatus::Lost => {
+                    let since = *lost_since.get_or_insert(t);
+                    if t - since < opts.lost_hold_s {
+                        last_valid
+                    } else {
+                        None
+                    }
+                }
+                TrackStatus::NoTrack => None,
+            };
+            let usable =
+                usable.filter(|e| e.mean.iter().all(|v| v.is_finite()) && finite_cov(&e.cov));
+            match &usable {
+                Some(e) => obstacle_points(e, &mut obstacles),
+                None => obstacles.clear(),
+            }
+            let robot_in = RobotInput {
+                ee_position: Some(ee),
+            };
+            // The bridge's verdict goes back to the planner with the robot state: when the
+            // monitor slows or stops the robot, the phase slows with it (it never speeds up).
+            let bridge_cap = match bridge.last().mode {
+                Mode::Tracking => bridge.last().ssm.map_or(1.0, |v| v.speed_scale),
+                Mode::StaleSetpoint if k == 0 => 1.0,
+                _ => 0.0,
+            };
+            let sp = baselines::step(
+                opts.controller,
+                &mut planner,
+                &mut baseline,
+                &obstacles,
+                usable.as_ref(),
+                &robot_in,
+                plan_dt,
+                bridge_cap,
+            )?;
+            setpoint = sp;
+            metrics.planner_step(&setpoint);
+            // Done when the planner has finished every pass and the robot is on the goal.
+            if setpoint.done && done_at.is_none() && (ee - setpoint.position).norm() < 5e-3 {
+                done_at = Some(t);
+            }
+            new_setpoint = Some(SetpointIn {
+                stamp: t,
+                position: setpoint.position,
+                velocity: setpoint.velocity,
+            });
+            last_est = Some(est);
+        }
+        let obstacle_msg = last_est.map(|e| ObstacleIn {
+            stamp: e.time,
+            hand: matches!(e.status, TrackStatus::Valid | TrackStatus::Coasting).then_some(e.mean),
+        });
+        let out = *bridge.cycle(t, new_setpoint.as_ref(), obstacle_msg.as_ref(), dt);
+        // Independent check of the commanded stream against the Panda's Cartesian limits.
+        let m = out.motion;
+        let lim = Limits::PANDA;
+        if (m.p - last_cmd.p).norm() / dt > lim.v_max
+            || m.a.norm() > lim.a_max
+            || (m.a - last_cmd.a).norm() / dt > lim.j_max
+        {
+            metrics.limit_violation();
+        }
+        last_cmd = m;
+        match robot.write(&out.o_t_ee) {
+            Ok(meas) => ee = meas.pose.translation.vector,
+            Err(_) => {
+                metrics.limit_violation();
+                robot.recover()?;
+                bridge = Bridge::new(*bridge.config(), &robot.read()?.pose)
+                    .map_err(anyhow::Error::msg)?;
+            }
+        }
+        metrics.tick(t, &ee, hand_now.as_ref());
+        if opts.trace_every > 0 && k % opts.trace_every == 0 {
+            trace.push(TraceRow {
+                t,
+                ee,
+                setpoint: setpoint.position,
+                hand: hand_now,
+                hand_est: last_est
+                    .filter(|e| e.status != TrackStatus::NoTrack)
+                    .map(|e| e.mean),
+                alpha: setpoint.alpha,
+                state: setpoint.state,
+                mode: out.mode,
+            });
+        }
+        // Done: every pass finished and the robot has settled on the goal.
+        if done_at.is_some_and(|d| t - d > 0.5) {
+            break;
+        }
+    }
+    let simulated_s = ticks as f64 * dt;
+    let hand_left = hand.window().map_or(0.0, |w| w.1);
+    let metrics = metrics.finish(done_at, simulated_s);
+    // Passed: safe, and done within the budget after the later of the hand leaving and the
+    // nominal end of the task.
+    let deadline = hand_left.max(sc.nominal_task_time_s()) + sc.completion_budget_s;
+    let passed = metrics.safe() && done_at.is_some_and(|d| d <= deadline);
+    if trace.is_empty() && opts.trace_every > 0 {
+        bail!("empty trace");
+    }
+    Ok(SimRun {
+        metrics,
+        passed,
+        trace,
+        nominal_path,
+        simulated_s,
+    })
+}
