@@ -7,12 +7,26 @@ use serde::{Deserialize, Serialize};
 use sim_robot::to_matrix;
 
 use crate::limits::{Limits, Motion, SecondOrderFilter, Target};
+use crate::ruckig_filter::RuckigFilter;
 use crate::ssm::{SsmConfig, SsmVerdict};
+
+/// Which setpoint filter the bridge runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FilterKind {
+    /// The critically damped second-order filter with clamps ([`SecondOrderFilter`]).
+    #[default]
+    SecondOrder,
+    /// Ruckig, jerk-limited and time-optimal ([`RuckigFilter`]).
+    Ruckig,
+}
 
 /// Bridge parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BridgeConfig {
+    /// Setpoint filter.
+    pub filter: FilterKind,
     /// Natural frequency of the second-order filter (rad/s).
     pub omega: f64,
     /// Limits of the commanded translation.
@@ -34,6 +48,7 @@ pub struct BridgeConfig {
 impl Default for BridgeConfig {
     fn default() -> Self {
         Self {
+            filter: FilterKind::SecondOrder,
             omega: 40.0,
             limits: Limits::BRIDGE_DEFAULT,
             panda_margin: 0.5,
@@ -150,10 +165,11 @@ pub struct BridgeOutput {
 }
 
 /// The bridge.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Bridge {
     cfg: BridgeConfig,
     filter: SecondOrderFilter,
+    ruckig: Option<Box<RuckigFilter>>,
     orientation: UnitQuaternion<f64>,
     motion: Motion,
     setpoint: Option<SetpointIn>,
@@ -166,11 +182,14 @@ impl Bridge {
     pub fn new(cfg: BridgeConfig, measured: &Isometry3<f64>) -> Result<Self, String> {
         cfg.validate()?;
         let motion = Motion::rest(measured.translation.vector);
+        let filter = SecondOrderFilter {
+            omega: cfg.omega,
+            limits: cfg.limits,
+        };
         Ok(Self {
-            filter: SecondOrderFilter {
-                omega: cfg.omega,
-                limits: cfg.limits,
-            },
+            ruckig: (cfg.filter == FilterKind::Ruckig)
+                .then(|| Box::new(RuckigFilter::new(filter, 1e-3))),
+            filter,
             orientation: measured.rotation,
             motion,
             setpoint: None,
@@ -193,6 +212,11 @@ impl Bridge {
     /// Counters.
     pub fn counters(&self) -> &BridgeCounters {
         &self.counters
+    }
+
+    /// Cycles in which Ruckig refused its input and the second-order filter stepped instead.
+    pub fn ruckig_fallbacks(&self) -> u64 {
+        self.ruckig.as_ref().map_or(0, |r| r.fallbacks())
     }
 
     /// The last output.
@@ -274,7 +298,10 @@ impl Bridge {
             _ => Target::Stop,
         };
         let scale = ssm.map_or(1.0, |v| v.speed_scale);
-        let next = self.filter.step(&self.motion, target, scale, dt);
+        let next = match self.ruckig.as_mut() {
+            Some(r) => r.step(&self.motion, target, scale, dt),
+            None => self.filter.step(&self.motion, target, scale, dt),
+        };
         if next
             .p
             .iter()

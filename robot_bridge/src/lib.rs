@@ -10,11 +10,12 @@ pub mod bridge;
 #[cfg(feature = "franka")]
 pub mod franka;
 pub mod limits;
+pub mod ruckig_filter;
 pub mod ssm;
 
 pub use backend::{Backend, BackendError, Measured, SimBackend};
 pub use bridge::{
-    Bridge, BridgeConfig, BridgeCounters, BridgeOutput, Mode, ObstacleIn, SetpointIn,
+    Bridge, BridgeConfig, BridgeCounters, BridgeOutput, FilterKind, Mode, ObstacleIn, SetpointIn,
 };
 pub use limits::{Limits, Motion, SecondOrderFilter, Target};
 pub use ssm::{SsmConfig, SsmVerdict};

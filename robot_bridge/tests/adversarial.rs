@@ -5,7 +5,9 @@
 
 use nalgebra::Vector3;
 use proptest::prelude::*;
-use robot_bridge::{Backend, Bridge, BridgeConfig, Limits, ObstacleIn, SetpointIn, SimBackend};
+use robot_bridge::{
+    Backend, Bridge, BridgeConfig, FilterKind, Limits, ObstacleIn, SetpointIn, SimBackend,
+};
 use sim_robot::PandaConfig;
 
 #[derive(Debug, Clone)]
@@ -46,6 +48,13 @@ fn reachable() -> BridgeConfig {
     BridgeConfig::default()
 }
 
+fn with_filter(filter: FilterKind) -> BridgeConfig {
+    BridgeConfig {
+        filter,
+        ..BridgeConfig::default()
+    }
+}
+
 struct Harness {
     robot: SimBackend,
     bridge: Bridge,
@@ -57,10 +66,10 @@ struct Harness {
 const DT: f64 = 1e-3;
 
 impl Harness {
-    fn new() -> Self {
+    fn new(cfg: BridgeConfig) -> Self {
         let mut robot = SimBackend::new(PandaConfig::default());
         let start = robot.read().unwrap().pose;
-        let bridge = Bridge::new(reachable(), &start).unwrap();
+        let bridge = Bridge::new(cfg, &start).unwrap();
         let last = bridge.last().motion;
         Self {
             robot,
@@ -106,40 +115,89 @@ impl Harness {
     }
 }
 
+fn check_stream(filter: FilterKind, events: Vec<Event>) -> Result<(), TestCaseError> {
+    let mut h = Harness::new(with_filter(filter));
+    let mut sp = h.bridge.last().motion.p;
+    let zero = Vector3::zeros();
+    for e in events {
+        match e {
+            Event::Drift(v, n) => {
+                for _ in 0..n {
+                    sp += v * DT;
+                    h.cycle(Some((sp, v)))?;
+                }
+            }
+            Event::Jump(d) => {
+                sp += d;
+                h.cycle(Some((sp, zero)))?;
+            }
+            Event::Teleport(p) => {
+                sp = p;
+                h.cycle(Some((sp, zero)))?;
+            }
+            Event::Garbage(k) => {
+                let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MAX][k as usize];
+                h.cycle(Some((Vector3::new(bad, sp.y, sp.z), Vector3::repeat(bad))))?;
+            }
+            Event::Burst(ps) => {
+                for d in ps {
+                    h.cycle(Some((sp + d, d * 10.0)))?;
+                }
+            }
+            Event::Silence(n) => {
+                for _ in 0..n {
+                    h.cycle(None)?;
+                }
+            }
+            Event::ObstacleSilence(n) => {
+                h.obstacle_quiet = n;
+                h.cycle(Some((sp, zero)))?;
+            }
+        }
+        // Keep the next setpoints near the cell; the bridge clamps anything else.
+        sp = sp.zip_map(&Vector3::new(0.5, 0.0, 0.4), |v, c| {
+            if v.is_finite() {
+                v.clamp(c - 1.0, c + 1.0)
+            } else {
+                c
+            }
+        });
+    }
+    // Finally settle; the command must come to rest inside the workspace (Ruckig, with its
+    // per-axis limits at 1/sqrt(3) of the norms, takes longer).
+    let settle = if filter == FilterKind::Ruckig {
+        3500
+    } else {
+        2000
+    };
+    for _ in 0..settle {
+        h.cycle(Some((sp, zero)))?;
+    }
+    prop_assert_eq!(h.bridge.counters().non_finite_commands, 0);
+    let p = h.bridge.last().motion.p;
+    let cfg = reachable();
+    prop_assert!(
+        (0..3).all(|i| p[i] >= cfg.workspace_min[i] - 0.02 && p[i] <= cfg.workspace_max[i] + 0.02),
+        "{:?}",
+        p
+    );
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 10_000, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn no_stream_breaks_a_limit(events in prop::collection::vec(event(), 3..8)) {
-        let mut h = Harness::new();
-        let mut sp = h.bridge.last().motion.p;
-        let zero = Vector3::zeros();
-        for e in events {
-            match e {
-                Event::Drift(v, n) => for _ in 0..n {
-                    sp += v * DT;
-                    h.cycle(Some((sp, v)))?;
-                },
-                Event::Jump(d) => { sp += d; h.cycle(Some((sp, zero)))?; }
-                Event::Teleport(p) => { sp = p; h.cycle(Some((sp, zero)))?; }
-                Event::Garbage(k) => {
-                    let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MAX][k as usize];
-                    h.cycle(Some((Vector3::new(bad, sp.y, sp.z), Vector3::repeat(bad))))?;
-                }
-                Event::Burst(ps) => for d in ps { h.cycle(Some((sp + d, d * 10.0)))?; },
-                Event::Silence(n) => for _ in 0..n { h.cycle(None)?; },
-                Event::ObstacleSilence(n) => { h.obstacle_quiet = n; h.cycle(Some((sp, zero)))?; }
-            }
-            // Keep the next setpoints near the cell; the bridge clamps anything else.
-            sp = sp.zip_map(&Vector3::new(0.5, 0.0, 0.4), |v, c| if v.is_finite() { v.clamp(c - 1.0, c + 1.0) } else { c });
-        }
-        // Finally settle; the command must come to rest inside the workspace.
-        for _ in 0..2000 {
-            h.cycle(Some((sp, zero)))?;
-        }
-        prop_assert_eq!(h.bridge.counters().non_finite_commands, 0);
-        let p = h.bridge.last().motion.p;
-        let cfg = reachable();
-        prop_assert!((0..3).all(|i| p[i] >= cfg.workspace_min[i] - 0.02 && p[i] <= cfg.workspace_max[i] + 0.02), "{:?}", p);
+        check_stream(FilterKind::SecondOrder, events)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 1_000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn no_stream_breaks_a_limit_with_ruckig(events in prop::collection::vec(event(), 3..8)) {
+        check_stream(FilterKind::Ruckig, events)?;
     }
 }

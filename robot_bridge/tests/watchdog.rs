@@ -170,3 +170,75 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
         "resumed and arrived"
     );
 }
+
+#[test]
+fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
+    let mut robot = SimBackend::new(PandaConfig::default());
+    let start = robot.read().unwrap().pose;
+    let cfg = BridgeConfig {
+        filter: robot_bridge::FilterKind::Ruckig,
+        ..BridgeConfig::default()
+    };
+    let mut bridge = Bridge::new(cfg, &start).unwrap();
+    let lim = cfg.limits;
+    let mut t = 0.0;
+    let mut last = bridge.last().motion;
+    let mut sp = Vector3::new(0.45, -0.3, 0.3);
+    let v = Vector3::new(0.0, 0.25, 0.0);
+    let mut allocations = 0;
+    for k in 0..8000 {
+        t += DT;
+        if k == 100 {
+            allocations = COUNT.with(|c| c.get());
+        }
+        if k > 3000 {
+            sp = (sp + v * DT).zip_map(&Vector3::new(0.6, 0.3, 0.5), f64::min);
+        }
+        // Setpoints stop for 0.3 s in the middle of the line.
+        let spi = (!(4000..4300).contains(&k)).then_some(SetpointIn {
+            stamp: t,
+            position: sp,
+            velocity: if k > 3000 { v } else { Vector3::zeros() },
+        });
+        let out = *bridge.cycle(
+            t,
+            spi.as_ref(),
+            Some(&ObstacleIn {
+                stamp: t,
+                hand: None,
+            }),
+            DT,
+        );
+        if let Err(e) = robot.write(&out.o_t_ee) {
+            panic!(
+                "k {k}: {e}: {:?} last {:?} q {:?}",
+                out.motion,
+                last,
+                robot.panda().state().dq
+            );
+        }
+        let m = out.motion;
+        assert!(m.v.norm() <= lim.v_max * (1.0 + 1e-6), "{}", m.v.norm());
+        assert!(m.a.norm() <= lim.a_max * (1.0 + 1e-6), "{}", m.a.norm());
+        assert!(
+            (m.a - last.a).norm() / DT <= lim.j_max * (1.0 + 1e-3),
+            "{}",
+            (m.a - last.a).norm() / DT
+        );
+        if (4100..4300).contains(&k) {
+            assert!(out.mode != Mode::Tracking);
+        }
+        last = m;
+    }
+    let allocations = COUNT.with(|c| c.get()) - allocations;
+    assert_eq!(
+        allocations, 0,
+        "Ruckig cycles allocated {allocations} times"
+    );
+    assert_eq!(bridge.ruckig_fallbacks(), 0);
+    assert!(
+        (bridge.last().motion.p - sp).norm() < 1e-3,
+        "{:?} vs {sp:?}",
+        bridge.last().motion.p
+    );
+}
