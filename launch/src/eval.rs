@@ -26,7 +26,7 @@ pub struct Config {
 }
 
 /// Aggregate of one configuration.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Row {
     /// Controller name.
     pub controller: String,
@@ -66,6 +66,8 @@ pub struct Row {
     pub limit_violations: u64,
     /// Simulated seconds per wall second.
     pub speedup: f64,
+    /// Simulated seconds, all runs.
+    pub simulated_s: f64,
 }
 
 fn mean_sd(v: &[f64]) -> (f64, f64) {
@@ -166,6 +168,7 @@ pub fn evaluate(
             .reduce(f64::min),
         limit_violations: runs.iter().map(|r| r.metrics.limit_violations).sum(),
         speedup: simulated / wall.elapsed().as_secs_f64(),
+        simulated_s: simulated,
     })
 }
 

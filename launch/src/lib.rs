@@ -8,3 +8,4 @@ pub mod metrics;
 pub mod plan;
 pub mod report;
 pub mod sim;
+pub mod tune;

@@ -94,6 +94,40 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Print the distances and times a planner configuration implies (half-speed and stop
+    /// distances, deflection at 10/20/30 cm, settling time). The file may be a scenario, a task
+    /// file (its [planner] table is used) or a bare planner configuration; without one, the
+    /// defaults.
+    Params {
+        /// Configuration file.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Perception deviation to assume for the hand (m).
+        #[arg(long, default_value_t = 0.01)]
+        obstacle_sigma: f64,
+    },
+    /// Sweep a parameter grid (or a seeded random search) over a scenario suite and mark the
+    /// Pareto front of safety (rho) against productivity (task-time overhead).
+    Tune {
+        /// Folder of scenario files.
+        #[arg(long, default_value = "sim_robot/scenarios")]
+        suite: PathBuf,
+        /// Grid file (TOML with [grid] and/or [random]).
+        #[arg(long)]
+        grid: PathBuf,
+        /// Seeds per scenario.
+        #[arg(long, default_value_t = 1)]
+        seeds: u64,
+        /// Use only these scenarios: "odd" or "even" file positions (a tune/report split).
+        #[arg(long)]
+        split: Option<String>,
+        /// Worker threads.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Write table.md, points.json and pareto.svg into this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// The built-in default scenario of `hrc sim`.
@@ -287,6 +321,146 @@ fn run(cli: Cli) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
                 print!("{}", launch::eval::table(&rows));
+            }
+            Ok(())
+        }
+        Command::Params {
+            config,
+            obstacle_sigma,
+        } => {
+            let cfg = match &config {
+                None => planner::PlannerConfig::default(),
+                Some(p) => {
+                    let text = std::fs::read_to_string(p)
+                        .with_context(|| format!("cannot read {}", p.display()))?;
+                    let value: toml::Table = toml::from_str(&text)
+                        .with_context(|| format!("{} is malformed", p.display()))?;
+                    let table = match value.get("planner") {
+                        Some(toml::Value::Table(t)) => t.clone(),
+                        Some(_) => anyhow::bail!("{}: `planner` must be a table", p.display()),
+                        None if value.contains_key("task") || value.contains_key("hand") => {
+                            toml::Table::new()
+                        }
+                        None => value,
+                    };
+                    let cfg: planner::PlannerConfig = table
+                        .try_into()
+                        .with_context(|| format!("{}: [planner] is malformed", p.display()))?;
+                    cfg.validate()
+                        .with_context(|| format!("{}: [planner] is invalid", p.display()))?;
+                    cfg
+                }
+            };
+            anyhow::ensure!(
+                obstacle_sigma.is_finite() && obstacle_sigma >= 0.0,
+                "--obstacle-sigma must be >= 0"
+            );
+            let r = cfg.resolved()?;
+            let imp = planner::physical::Implied::of(&cfg, obstacle_sigma)?;
+            println!(
+                "raw parameters in force{}:",
+                if cfg.physical.is_some() {
+                    " (derived from [planner.physical])"
+                } else {
+                    ""
+                }
+            );
+            println!(
+                "  gamma {:.3}, slope {}, stop below alpha_hat {}",
+                r.gamma, r.slope, r.alpha_stop_below
+            );
+            println!(
+                "  GMM sigma along {:.4} m, across {:.4} m",
+                r.gmm.sigma_along_m, r.gmm.sigma_across_m
+            );
+            println!(
+                "  chi {:.3} N, d_min {}, d_cut {}, hand sigma {} m",
+                r.repulsion.chi, r.repulsion.d_min, r.repulsion.d_cut, r.repulsion.hand_sigma_m
+            );
+            println!(
+                "  interior m {:.2} b {:.2} k {:.2}; ends m {:.2} b {:.2} k {:.2}",
+                r.interior.m, r.interior.b, r.interior.k, r.ends.m, r.ends.b, r.ends.k
+            );
+            println!("what they mean (hand known to {obstacle_sigma} m):");
+            println!(
+                "  half speed: {:.3} m beside the path, {:.3} m ahead along it",
+                imp.half_speed_across_m, imp.half_speed_along_m
+            );
+            println!(
+                "  full stop:  {:.3} m beside the path, {:.3} m ahead along it",
+                imp.stop_across_m, imp.stop_along_m
+            );
+            let d = |a: [f64; 3]| format!("{:.3} / {:.3} / {:.3} m", a[0], a[1], a[2]);
+            println!(
+                "  deflection for a hand at 10 / 20 / 30 cm: interior {}, ends {}",
+                d(imp.deflection_interior_m),
+                d(imp.deflection_end_m)
+            );
+            println!(
+                "  repulsion zero beyond {:.3} m; largest force {:.1} N",
+                imp.repulsion_cutoff_m, imp.max_force_n
+            );
+            println!(
+                "  return within 1 mm from 10 cm: interior {:.3} s, ends {:.3} s",
+                imp.settle_interior_s, imp.settle_end_s
+            );
+            Ok(())
+        }
+        Command::Tune {
+            suite,
+            grid,
+            seeds,
+            split,
+            threads,
+            out,
+        } => {
+            let text = std::fs::read_to_string(&grid)
+                .with_context(|| format!("cannot read {}", grid.display()))?;
+            let points = launch::tune::load_points(&text, &grid.display().to_string())?;
+            let mut scenarios = Scenario::load_suite(&suite)?;
+            match split.as_deref() {
+                None => {}
+                Some(s @ ("odd" | "even")) => {
+                    let keep = if s == "odd" { 0 } else { 1 };
+                    scenarios = scenarios
+                        .into_iter()
+                        .enumerate()
+                        .filter(|(i, _)| i % 2 == keep)
+                        .map(|(_, x)| x)
+                        .collect();
+                }
+                Some(other) => anyhow::bail!("--split must be odd or even, got {other}"),
+            }
+            anyhow::ensure!(
+                !scenarios.is_empty(),
+                "no scenario files in {}",
+                suite.display()
+            );
+            let wall = std::time::Instant::now();
+            let ev = launch::tune::sweep(&scenarios, &points, seeds, threads)?;
+            let wall_s = wall.elapsed().as_secs_f64();
+            let simulated: f64 = ev.iter().map(|e| e.row.simulated_s).sum();
+            tracing::info!(
+                points = ev.len(),
+                wall_s,
+                throughput = simulated / wall_s,
+                per_core_real_time_factor = simulated / wall_s / threads as f64,
+                "sweep finished (throughput: scenario-seconds simulated per wall second)"
+            );
+            let table = launch::tune::table(&ev);
+            print!("{table}");
+            if let Some(dir) = &out {
+                std::fs::create_dir_all(dir)?;
+                launch::atomic_file::write(&dir.join("table.md"), table.as_bytes())?;
+                launch::atomic_file::write(
+                    &dir.join("points.json"),
+                    serde_json::to_string_pretty(&ev)?.as_bytes(),
+                )?;
+                launch::atomic_file::write(
+                    &dir.join("pareto.svg"),
+                    launch::tune::plot(&ev).as_bytes(),
+                )?;
+                tracing::info!("table, points and plot written to {}", dir.display());
             }
             Ok(())
         }

@@ -221,6 +221,31 @@ pub fn plots(run: &SimRun) -> [(String, String); 3] {
     ]
 }
 
+/// A scatter plot: `(x, y, highlighted)` points; highlighted ones are drawn large and red and
+/// joined in x order.
+pub fn scatter(title: &str, xlabel: &str, ylabel: &str, pts: &[(f64, f64, bool)]) -> String {
+    let xs = range(pts.iter().map(|p| p.0));
+    let ys = range(pts.iter().map(|p| p.1));
+    let mut p = Plot::new(title, xlabel, ylabel, xs, ys);
+    let mut front: Vec<(f64, f64)> = pts.iter().filter(|q| q.2).map(|q| (q.0, q.1)).collect();
+    front.sort_by(|a, b| a.0.total_cmp(&b.0));
+    p.line(front.iter().map(|&q| Some(q)), "#d62728", true);
+    for &(x, y, hi) in pts {
+        let (a, b) = p.px(x, y);
+        let (r, c) = if hi {
+            (5.0, "#d62728")
+        } else {
+            (3.0, "#1f77b4")
+        };
+        let _ = writeln!(
+            p.svg,
+            "<circle cx=\"{a:.1}\" cy=\"{b:.1}\" r=\"{r}\" fill=\"{c}\"/>"
+        );
+    }
+    p.legend(&[("Pareto front", "#d62728"), ("grid point", "#1f77b4")]);
+    p.finish()
+}
+
 /// Write `trace.csv` and the plots into `dir`.
 pub fn write(run: &SimRun, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

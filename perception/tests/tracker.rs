@@ -118,6 +118,10 @@ fn nees_and_nis_are_within_their_chi_square_bounds() {
         steps - 1
     );
     let mean_nees: f64 = nees.iter().sum::<f64>() / (runs * steps) as f64;
+    eprintln!(
+        "NEES: mean {mean_nees:.3}, {nees_in}/{steps} steps inside; NIS {nis_in}/{} inside; restarts {restarts}",
+        steps - 1
+    );
     assert!((2.8..3.2).contains(&mean_nees), "mean NEES {mean_nees}");
 }
 

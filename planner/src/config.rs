@@ -17,15 +17,18 @@
 //! | `alpha_fall_per_s`, `alpha_rise_per_s` | 1/s | 50, 2 | rate limits on `alpha` |
 //! | `max_obstacle_points` | – | 16 | capacity for obstacle points per step |
 //!
-//! With the defaults and a perfectly known hand, the effective deviation for eq. (8) is about
-//! 2–3 cm, so with `gamma = 10` the robot is at half speed about 25 cm from the path ahead and
-//! nearly stopped (`alpha < 0.007`) at about 12 cm (DESIGN §3.3.1).
+//! The table lists the paper preset ([`PlannerConfig::paper`]). The shipped
+//! [`PlannerConfig::default`] derives `gamma`, the GMM deviations, `chi` and the dynamics from
+//! [`PhysicalParams::SHIPPED`] (half speed 32 cm and full stop 12 cm beside the path, 3 cm
+//! deflection for a hand at 10 cm, return in 1.1 s). `hrc params` prints what any
+//! configuration implies.
 
 use serde::{Deserialize, Serialize};
 
 use crate::PlannerError;
 use crate::dynamics::MassSpringDamper;
 use crate::gmm::GmmConfig;
+use crate::physical::PhysicalParams;
 use crate::repulsion::RepulsionConfig;
 use crate::stats::spd_inverse;
 
@@ -75,10 +78,26 @@ pub struct PlannerConfig {
     pub alpha_rise_per_s: f64,
     /// How many obstacle points one step accepts.
     pub max_obstacle_points: usize,
+    /// Physical description; when present it replaces `gamma`, the GMM deviations, `chi` and
+    /// the dynamics (see [`crate::physical`]).
+    pub physical: Option<PhysicalParams>,
 }
 
 impl Default for PlannerConfig {
+    /// The shipped defaults: the paper's configuration with `gamma`, the GMM deviations, `chi`
+    /// and the dynamics derived from [`PhysicalParams::SHIPPED`] (chosen by `hrc tune` on half
+    /// of the default suite, reported on the other half; `docs/results.md`).
     fn default() -> Self {
+        PhysicalParams::SHIPPED
+            .apply(&Self::paper())
+            .expect("the shipped physical preset is valid")
+    }
+}
+
+impl PlannerConfig {
+    /// The paper's values (N = 7 from the task, gamma = 10, xi = 0.5, the paper's dynamics) with
+    /// our choices for what it leaves open (GMM deviations 3 cm / 2 cm, chi = 20 N).
+    pub fn paper() -> Self {
         Self {
             xi: 0.5,
             gamma: 10.0,
@@ -95,6 +114,7 @@ impl Default for PlannerConfig {
             alpha_fall_per_s: 50.0,
             alpha_rise_per_s: 2.0,
             max_obstacle_points: 16,
+            physical: None,
         }
     }
 }
@@ -130,8 +150,19 @@ fn check_msd(prefix: &str, p: &MassSpringDamper) -> Result<(), PlannerError> {
 }
 
 impl PlannerConfig {
+    /// The configuration in force: `physical` (if given) applied to the raw parameters.
+    pub fn resolved(&self) -> Result<PlannerConfig, PlannerError> {
+        match &self.physical {
+            Some(p) => p.apply(self),
+            None => Ok(self.clone()),
+        }
+    }
+
     /// Check every field; the error names the first one that is wrong.
     pub fn validate(&self) -> Result<(), PlannerError> {
+        if let Some(p) = &self.physical {
+            p.validate()?;
+        }
         let xi = finite("xi", self.xi)?;
         if !(0.0..=1.0).contains(&xi) {
             return Err(bad("xi", format!("must be in [0, 1], got {xi}")));
@@ -201,12 +232,16 @@ mod tests {
     }
 
     #[test]
-    fn defaults_are_the_papers_and_valid() {
-        let c = PlannerConfig::default();
+    fn the_paper_preset_and_the_shipped_defaults_are_valid() {
+        let c = PlannerConfig::paper();
         c.validate().unwrap();
         assert_eq!((c.xi, c.gamma), (0.5, 10.0));
         assert_eq!(c.ends, MassSpringDamper::PAPER_ENDS);
         assert_eq!(c.interior, MassSpringDamper::PAPER_INTERIOR);
+        let d = PlannerConfig::default();
+        d.validate().unwrap();
+        assert_eq!(d.xi, 0.5);
+        assert!(d.physical.is_none(), "raw values in force, derived once");
     }
 
     #[test]

@@ -23,6 +23,7 @@ pub mod config;
 pub mod dynamics;
 pub mod gmm;
 pub mod hmm;
+pub mod physical;
 pub mod planner;
 pub mod repulsion;
 pub mod stats;

@@ -115,6 +115,7 @@ impl Planner {
     /// A planner for `task` with `cfg` (both validated), the robot at the start of the first pass.
     pub fn new(cfg: PlannerConfig, task: TaskConfig) -> Result<Self, PlannerError> {
         cfg.validate()?;
+        let cfg = cfg.resolved()?;
         let nominal = task.nominal_control_points()?;
         let n = nominal.len();
         let basis = Basis::clamped_uniform(n)?;

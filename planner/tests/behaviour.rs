@@ -16,7 +16,7 @@ fn hand(x: f64, y: f64, z: f64) -> ObstaclePoint {
 fn planner(xi: f64) -> Planner {
     let cfg = PlannerConfig {
         xi,
-        ..PlannerConfig::default()
+        ..PlannerConfig::paper()
     };
     Planner::new(cfg, TaskConfig::figure6()).unwrap()
 }
@@ -291,7 +291,7 @@ fn passes_alternate_direction_and_finish() {
     let mut task = TaskConfig::figure6();
     task.passes = 3;
     task.pass_time_s = 2.0;
-    let mut p = Planner::new(PlannerConfig::default(), task).unwrap();
+    let mut p = Planner::new(PlannerConfig::paper(), task).unwrap();
     let trace = run(&mut p, 7.0, |_| None);
     let at = |t: f64| &trace[(t / DT) as usize - 1];
     let (start, goal) = (nominal_point(&p, 0.0), nominal_point(&p, 1.0));
@@ -306,7 +306,7 @@ fn passes_alternate_direction_and_finish() {
 fn forward_filtering_tracks_a_robot_that_follows_the_setpoint() {
     let cfg = PlannerConfig {
         state_source: planner::StateSource::Filter,
-        ..PlannerConfig::default()
+        ..PlannerConfig::paper()
     };
     let mut p = Planner::new(cfg, TaskConfig::figure6()).unwrap();
     let mut measured = p.last().position;

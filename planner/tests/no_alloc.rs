@@ -37,7 +37,7 @@ fn allocations() -> u64 {
 fn exercise(state_source: StateSource) {
     let cfg = PlannerConfig {
         state_source,
-        ..PlannerConfig::default()
+        ..PlannerConfig::paper()
     };
     let mut task = TaskConfig::figure6();
     task.passes = 2;

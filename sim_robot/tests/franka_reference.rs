@@ -41,6 +41,9 @@ fn forward_kinematics_and_jacobian_match_franka_rs_on_1000_configurations() {
             }
         }
     }
+    eprintln!(
+        "franka-rs agreement: position {worst_p:e} m, rotation {worst_r:e}, Jacobian {worst_j:e}"
+    );
     assert!(worst_p < 1e-9, "position differs by {worst_p} m");
     assert!(worst_r < 1e-9, "rotation differs by {worst_r}");
     assert!(worst_j < 1e-9, "Jacobian differs by {worst_j}");
