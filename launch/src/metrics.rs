@@ -75,6 +75,7 @@ impl RunMetrics {
 #[derive(Debug, Clone)]
 pub struct MetricsBuilder {
     path: Vec<Vector3<f64>>,
+    near_segment: usize,
     length: f64,
     nominal_time: f64,
     in_encounter: Option<f64>,
@@ -98,6 +99,7 @@ impl MetricsBuilder {
     pub fn new(path: &[Vector3<f64>], length: f64, nominal_time: f64) -> Self {
         Self {
             path: path.to_vec(),
+            near_segment: 0,
             length,
             nominal_time,
             in_encounter: None,
@@ -117,10 +119,22 @@ impl MetricsBuilder {
         }
     }
 
-    fn path_distance(&self, x: &Vector3<f64>) -> f64 {
+    /// Distance from `x` to the sampled nominal path: a scan of the 40 segments around the
+    /// last nearest one (the EE moves at most a few millimetres per sample), and of the whole
+    /// path every 100 samples so that a jump to another part of the path is found.
+    fn path_distance(&mut self, x: &Vector3<f64>) -> f64 {
+        let segments = self.path.len().saturating_sub(1);
+        let (lo, hi) = if self.dev_n % 100 == 0 {
+            (0, segments)
+        } else {
+            (
+                self.near_segment.saturating_sub(20),
+                (self.near_segment + 20).min(segments),
+            )
+        };
         let mut best = f64::INFINITY;
-        for w in self.path.windows(2) {
-            let (a, b) = (w[0], w[1]);
+        for i in lo..hi {
+            let (a, b) = (self.path[i], self.path[i + 1]);
             let ab = b - a;
             let l2 = ab.norm_squared();
             let t = if l2 > 0.0 {
@@ -128,7 +142,11 @@ impl MetricsBuilder {
             } else {
                 0.0
             };
-            best = best.min((a + ab * t - x).norm());
+            let d = (a + ab * t - x).norm();
+            if d < best {
+                best = d;
+                self.near_segment = i;
+            }
         }
         best
     }
@@ -165,7 +183,8 @@ impl MetricsBuilder {
         self.time = t;
         self.ticks += 1;
         if !self.done && self.ticks % 10 == 0 {
-            self.dev_sum += self.path_distance(ee);
+            let d = self.path_distance(ee);
+            self.dev_sum += d;
             self.dev_n += 1;
         }
         let Some(h) = hand else {
