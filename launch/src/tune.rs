@@ -25,7 +25,6 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use planner::PlannerConfig;
-use planner::physical::PhysicalParams;
 use serde::{Deserialize, Serialize};
 use sim_robot::rng::Rng;
 use sim_robot::scenario::Scenario;
@@ -354,9 +353,4 @@ pub fn plot(ev: &[Evaluated]) -> String {
             })
             .collect::<Vec<_>>(),
     )
-}
-
-/// The physical preset of the default planner (for `hrc params`).
-pub fn default_physical() -> PhysicalParams {
-    PhysicalParams::default()
 }
