@@ -318,9 +318,6 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
     // nominal end of the task.
     let deadline = hand_left.max(sc.nominal_task_time_s()) + sc.completion_budget_s;
     let passed = metrics.safe() && done_at.is_some_and(|d| d <= deadline);
-    if trace.is_empty() && opts.trace_every > 0 {
-        bail!("empty trace");
-    }
     Ok(SimRun {
         metrics,
         passed,

@@ -1,7 +1,7 @@
 //! Tracker behaviour: consistency (NEES, NIS), prediction quality, gating, late frames,
 //! dropouts and refused input.
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 use perception::kalman::{process_noise, transition};
 use perception::{
     InputError, MarkerObservation, MotionModel, Outcome, TrackStatus, Tracker, TrackerConfig,
@@ -352,5 +352,4 @@ fn bad_input_is_refused_counted_and_not_propagated() {
     let after = tr.estimate(now).unwrap();
     assert_eq!(before.mean, after.mean);
     assert!(after.mean.iter().all(|v| v.is_finite()));
-    assert_eq!(Matrix3::<f64>::zeros().trace(), 0.0);
 }
