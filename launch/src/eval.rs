@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use serde::Serialize;
 use sim_robot::scenario::Scenario;
 
@@ -64,7 +64,7 @@ pub struct Row {
     pub min_distance_m: Option<f64>,
     /// Limit violations, all runs.
     pub limit_violations: u64,
-    /// Simulated seconds per wall second.
+    /// Real-time factor per core: simulated seconds over the wall seconds of the runs.
     pub speedup: f64,
     /// Simulated seconds, all runs.
     pub simulated_s: f64,
@@ -79,6 +79,75 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
+/// One simulation of a job list: scenario `scenario` of the suite under `cfg` with seed offset
+/// `seed`.
+#[derive(Debug, Clone, Copy)]
+pub struct Job {
+    /// Index of the scenario in the suite.
+    pub scenario: usize,
+    /// Seed offset (the scenario's seed plus 1000 × this).
+    pub seed: u64,
+    /// Configuration.
+    pub cfg: Config,
+}
+
+/// Run `jobs` over `suites[k]` (the suite of job group `k`) on `threads` threads, taking the
+/// next job whenever a thread is free so both cores stay busy to the end. `done` is called
+/// after every job with the number finished. Results come back in job order.
+pub fn run_jobs(
+    suites: &[&[(PathBuf, Scenario)]],
+    jobs: &[(usize, Job)],
+    threads: usize,
+    done: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<sim::SimRun>> {
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<sim::SimRun>>>> =
+        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(g, job)) = jobs.get(k) else { break };
+                    let (path, sc) = &suites[g][job.scenario];
+                    let opts = SimOptions {
+                        controller: job.cfg.controller,
+                        xi: job.cfg.xi,
+                        seed: Some(sc.seed.wrapping_add(1000 * job.seed)),
+                        ssm: job.cfg.ssm,
+                        trace_every: 0,
+                        ..SimOptions::default()
+                    };
+                    let r = sim::run(sc, path.parent().unwrap_or(Path::new(".")), &opts)
+                        .with_context(|| path.display().to_string());
+                    results.lock().expect("lock")[k] = Some(r);
+                    done(finished.fetch_add(1, Ordering::Relaxed) + 1);
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .expect("lock")
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect()
+}
+
+/// Jobs for one configuration: every scenario of a suite of `n` × `seeds` seeds.
+pub fn jobs(n: usize, cfg: Config, seeds: u64) -> Vec<Job> {
+    (0..n)
+        .flat_map(|scenario| {
+            (0..seeds).map(move |seed| Job {
+                scenario,
+                seed,
+                cfg,
+            })
+        })
+        .collect()
+}
+
 /// Run a configuration over the suite with `seeds` seeds each, on `threads` threads.
 pub fn evaluate(
     suite: &[(PathBuf, Scenario)],
@@ -86,43 +155,17 @@ pub fn evaluate(
     seeds: u64,
     threads: usize,
 ) -> Result<Row> {
-    let jobs: Vec<(usize, u64)> = (0..suite.len())
-        .flat_map(|i| (0..seeds).map(move |s| (i, s)))
+    let jobs: Vec<(usize, Job)> = jobs(suite.len(), cfg, seeds)
+        .into_iter()
+        .map(|j| (0, j))
         .collect();
-    let next = AtomicUsize::new(0);
-    let results = Mutex::new(Vec::new());
-    let errors = Mutex::new(Vec::new());
-    let wall = std::time::Instant::now();
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let j = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(i, s)) = jobs.get(j) else { break };
-                    let (path, sc) = &suite[i];
-                    let opts = SimOptions {
-                        controller: cfg.controller,
-                        xi: cfg.xi,
-                        seed: Some(sc.seed.wrapping_add(1000 * s)),
-                        ssm: cfg.ssm,
-                        trace_every: 0,
-                        ..SimOptions::default()
-                    };
-                    match sim::run(sc, path.parent().unwrap_or(Path::new(".")), &opts) {
-                        Ok(r) => results.lock().expect("lock").push(r),
-                        Err(e) => errors
-                            .lock()
-                            .expect("lock")
-                            .push(format!("{}: {e:#}", path.display())),
-                    }
-                }
-            });
-        }
-    });
-    if let Some(e) = errors.into_inner().expect("lock").into_iter().next() {
-        anyhow::bail!(e);
-    }
-    let runs = results.into_inner().expect("lock");
+    let runs = run_jobs(&[suite], &jobs, threads, &|_| {})?;
+    Ok(aggregate(cfg, &runs))
+}
+
+/// Aggregate the runs of one configuration. `speedup` is the real-time factor per core:
+/// simulated seconds over the wall seconds the runs took, each on its own core.
+pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
     let simulated: f64 = runs.iter().map(|r| r.simulated_s).sum();
     let encounters: u32 = runs.iter().map(|r| r.metrics.encounters).sum();
     let safe: u32 = runs.iter().map(|r| r.metrics.safe_encounters).sum();
@@ -145,7 +188,7 @@ pub fn evaluate(
         .map(|r| (r.metrics.task_time_s / r.metrics.nominal_task_time_s - 1.0) * 100.0)
         .sum::<f64>()
         / done.len().max(1) as f64;
-    Ok(Row {
+    Row {
         controller: cfg.controller.name().into(),
         xi: cfg.xi,
         ssm: cfg.ssm,
@@ -167,9 +210,9 @@ pub fn evaluate(
             .filter_map(|r| r.metrics.min_distance_m)
             .reduce(f64::min),
         limit_violations: runs.iter().map(|r| r.metrics.limit_violations).sum(),
-        speedup: simulated / wall.elapsed().as_secs_f64(),
+        speedup: simulated / runs.iter().map(|r| r.wall_s).sum::<f64>(),
         simulated_s: simulated,
-    })
+    }
 }
 
 /// A Markdown table of rows.

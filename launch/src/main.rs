@@ -440,7 +440,13 @@ fn run(cli: Cli) -> Result<()> {
             let ev = launch::tune::sweep(&scenarios, &points, seeds, threads)?;
             let wall_s = wall.elapsed().as_secs_f64();
             let simulated: f64 = ev.iter().map(|e| e.row.simulated_s).sum();
+            let busy = simulated
+                / ev.iter()
+                    .map(|e| e.row.simulated_s / e.row.speedup)
+                    .sum::<f64>();
             tracing::info!(
+                per_scenario_real_time_factor = busy,
+                cores_busy = simulated / wall_s / busy,
                 points = ev.len(),
                 wall_s,
                 throughput = simulated / wall_s,

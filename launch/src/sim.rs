@@ -91,6 +91,8 @@ pub struct SimRun {
     pub nominal_path: Vec<Vector3<f64>>,
     /// Simulated seconds.
     pub simulated_s: f64,
+    /// Wall-clock seconds the run took (not part of the deterministic result).
+    pub wall_s: f64,
 }
 
 fn obstacle_points(est: &ObstacleEstimate, out: &mut Vec<ObstaclePoint>) {
@@ -152,6 +154,7 @@ fn finite_cov(c: &Matrix3<f64>) -> bool {
 
 /// Run a scenario (its file's folder resolves replay files).
 pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> {
+    let wall = std::time::Instant::now();
     let dt = 1e-3;
     let mut planner_cfg = sc.planner.clone();
     if let Some(xi) = opts.xi {
@@ -324,5 +327,6 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         trace,
         nominal_path,
         simulated_s,
+        wall_s: wall.elapsed().as_secs_f64(),
     })
 }

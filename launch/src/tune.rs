@@ -226,73 +226,64 @@ pub fn mark_pareto(points: &mut [Evaluated]) {
     }
 }
 
-/// Sweep `points` over `suite` on `threads` threads (one point per thread at a time, so no
-/// core waits for the slowest scenario of a point), printing a progress bar to stderr.
+/// Sweep `points` over `suite` on `threads` threads, printing a progress bar to stderr. The
+/// work is split into one job per (point, scenario, seed), handed to whichever thread is free,
+/// so both cores stay busy until the last job.
 pub fn sweep(
     suite: &[(PathBuf, Scenario)],
     points: &[Point],
     seeds: u64,
     threads: usize,
 ) -> Result<Vec<Evaluated>> {
-    use std::sync::Mutex;
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    let cfg = eval::Config {
+        controller: Controller::BsplineHmm,
+        xi: None,
+        ssm: false,
+    };
+    // One copy of the suite per point, with the point's parameters applied.
+    let mut suites = Vec::with_capacity(points.len());
+    for p in points {
+        let mut s2 = suite.to_vec();
+        for (_, sc) in s2.iter_mut() {
+            for (k, v) in p {
+                set(&mut sc.planner, k, *v).with_context(|| describe(p))?;
+            }
+            sc.planner.validate().with_context(|| describe(p))?;
+        }
+        suites.push(s2);
+    }
+    let jobs: Vec<(usize, eval::Job)> = (0..points.len())
+        .flat_map(|g| {
+            eval::jobs(suite.len(), cfg, seeds)
+                .into_iter()
+                .map(move |j| (g, j))
+        })
+        .collect();
     let start = std::time::Instant::now();
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<Row>>>> =
-        Mutex::new((0..points.len()).map(|_| None).collect());
+    let total = jobs.len();
     let progress = |n: usize| {
         let el = start.elapsed().as_secs_f64();
-        let left = el / n as f64 * (points.len() - n) as f64;
+        let left = el / n as f64 * (total - n) as f64;
         let w = 30;
-        let filled = n * w / points.len();
+        let filled = n * w / total;
         eprint!(
-            "\r[{}{}] {n}/{} points, {:.0} s elapsed, {:.0} s left   ",
+            "\r[{}{}] {n}/{total} runs, {:.0} s elapsed, {:.0} s left   ",
             "#".repeat(filled),
             ".".repeat(w - filled),
-            points.len(),
             el,
             left
         );
         let _ = std::io::stderr().flush();
     };
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(p) = points.get(i) else { break };
-                    let mut s2 = suite.to_vec();
-                    let row = (|| {
-                        for (_, sc) in s2.iter_mut() {
-                            for (k, v) in p {
-                                set(&mut sc.planner, k, *v)?;
-                            }
-                        }
-                        eval::evaluate(
-                            &s2,
-                            eval::Config {
-                                controller: Controller::BsplineHmm,
-                                xi: None,
-                                ssm: false,
-                            },
-                            seeds,
-                            1,
-                        )
-                    })();
-                    results.lock().expect("lock")[i] = Some(row);
-                    progress(done.fetch_add(1, Ordering::Relaxed) + 1);
-                }
-            });
-        }
-    });
+    let refs: Vec<&[(PathBuf, Scenario)]> = suites.iter().map(|s| s.as_slice()).collect();
+    let runs = eval::run_jobs(&refs, &jobs, threads, &progress)?;
     eprintln!();
+    let per_point = suite.len() * seeds as usize;
     let mut out = Vec::with_capacity(points.len());
-    for (p, r) in points.iter().zip(results.into_inner().expect("lock")) {
-        let row = r.expect("every point ran").with_context(|| describe(p))?;
+    for (p, chunk) in points.iter().zip(runs.chunks(per_point.max(1))) {
         out.push(Evaluated {
             point: p.iter().cloned().collect(),
-            row,
+            row: eval::aggregate(cfg, chunk),
             pareto: false,
         });
     }

@@ -142,8 +142,8 @@ fn tune_writes_a_table_points_and_a_plot() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
-        String::from_utf8_lossy(&o.stderr).contains("2/2 points"),
-        "progress bar"
+        String::from_utf8_lossy(&o.stderr).contains("14/14 runs"),
+        "progress bar: 2 points × 7 scenarios × 1 seed"
     );
     let points: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("points.json")).unwrap()).unwrap();

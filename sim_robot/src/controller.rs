@@ -333,7 +333,7 @@ impl SimPanda {
         s.q = q;
         s.dq = dq;
         s.ddq = ddq;
-        s.o_t_ee = flange_pose(&q);
+        s.o_t_ee = sol.pose;
         s.o_t_ee_c = cmd;
         s.o_dp_ee_c = v;
         s.o_ddp_ee_c = a;

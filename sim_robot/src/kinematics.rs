@@ -3,7 +3,8 @@
 //! comfortable posture and the commanded elbow (joint 3), as a Cartesian pose interface needs.
 
 use nalgebra::{
-    Isometry3, Matrix6, Matrix6x1, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
+    Isometry3, Matrix6, Matrix6x1, Quaternion, SMatrix, SVector, Translation3, UnitQuaternion,
+    Vector3, Vector6,
 };
 
 use crate::panda::{DH_A, DH_ALPHA, DH_D, DOF, FLANGE_D, Q_HOME};
@@ -13,23 +14,31 @@ pub type Joints = SVector<f64, DOF>;
 /// 6×7 geometric Jacobian: rows 0–2 linear, 3–5 angular, base frame.
 pub type Jacobian = SMatrix<f64, 6, DOF>;
 
-fn dh(a: f64, alpha: f64, d: f64, theta: f64) -> Isometry3<f64> {
-    // Modified DH: Rot_x(alpha) Trans_x(a) Rot_z(theta) Trans_z(d).
-    Isometry3::from_parts(
-        Translation3::new(a, 0.0, 0.0),
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha),
-    ) * Isometry3::from_parts(
-        Translation3::new(0.0, 0.0, d),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
-    )
+/// The constant part of each modified-DH link, `Rot_x(alpha) Trans_x(a) Trans_z(d)`, computed
+/// once: only `Rot_z(theta)` depends on the joint, so a forward pass costs seven `sincos`.
+fn link_constants() -> &'static [Isometry3<f64>; DOF] {
+    static C: std::sync::OnceLock<[Isometry3<f64>; DOF]> = std::sync::OnceLock::new();
+    C.get_or_init(|| {
+        std::array::from_fn(|i| {
+            Isometry3::from_parts(
+                Translation3::new(DH_A[i], 0.0, 0.0),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), DH_ALPHA[i]),
+            ) * Translation3::new(0.0, 0.0, DH_D[i])
+        })
+    })
 }
 
 /// Frames of joints 1..7 (index 0..6) and of the flange (index 7) in the base frame.
+/// Modified DH: link `i` is `Rot_x(alpha) Trans_x(a) Rot_z(theta) Trans_z(d)`, and
+/// `Rot_z(theta) Trans_z(d) = Trans_z(d) Rot_z(theta)`.
 pub fn joint_frames(q: &Joints) -> [Isometry3<f64>; DOF + 1] {
+    let c = link_constants();
     let mut out = [Isometry3::identity(); DOF + 1];
     let mut t = Isometry3::identity();
     for i in 0..DOF {
-        t *= dh(DH_A[i], DH_ALPHA[i], DH_D[i], q[i]);
+        let (s, co) = (0.5 * q[i]).sin_cos();
+        let rz = UnitQuaternion::new_unchecked(Quaternion::new(co, 0.0, 0.0, s));
+        t = t * c[i] * rz;
         out[i] = t;
     }
     out[DOF] = t * Translation3::new(0.0, 0.0, FLANGE_D);
@@ -110,6 +119,8 @@ pub struct IkSolution {
     pub rotation_error: f64,
     /// Iterations used.
     pub iterations: usize,
+    /// Flange pose at `q` (from the last forward pass, so callers need not compute it again).
+    pub pose: Isometry3<f64>,
 }
 
 /// Weighted damped least squares from the seed `q0` towards `target`:
@@ -141,6 +152,7 @@ pub fn solve_ik(
             position_error: ep,
             rotation_error: eo,
             iterations,
+            pose,
         };
         if (ep < s.tolerance && eo < 10.0 * s.tolerance) || iterations >= s.max_iterations {
             return done;
