@@ -8,4 +8,5 @@ pub mod metrics;
 pub mod plan;
 pub mod report;
 pub mod sim;
+pub mod stage;
 pub mod tune;

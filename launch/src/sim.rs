@@ -11,9 +11,9 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use perception::{ObstacleEstimate, TrackStatus, Tracker};
-use planner::{ObstaclePoint, Planner, RobotInput};
+use planner::Planner;
 use robot_bridge::{
     Backend, Bridge, BridgeConfig, Limits, Mode, ObstacleIn, SetpointIn, SimBackend, SsmConfig,
 };
@@ -23,6 +23,7 @@ use sim_robot::scenario::Scenario;
 
 use crate::baselines::{self, Controller};
 use crate::metrics::{MetricsBuilder, RunMetrics};
+use crate::stage::PlannerStage;
 
 /// Options of one run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,20 +96,6 @@ pub struct SimRun {
     pub wall_s: f64,
 }
 
-fn obstacle_points(est: &ObstacleEstimate, out: &mut Vec<ObstaclePoint>) {
-    out.clear();
-    out.push(ObstaclePoint {
-        mean: est.mean,
-        cov: est.cov,
-    });
-    for p in est.predictions() {
-        out.push(ObstaclePoint {
-            mean: p.mean,
-            cov: p.cov,
-        });
-    }
-}
-
 /// A simulated Panda whose flange is at `p` with the ready pose's orientation.
 pub fn start_config(p: &Vector3<f64>) -> Result<PandaConfig> {
     use sim_robot::kinematics::{IkSettings, Joints, flange_pose, solve_ik};
@@ -148,10 +135,6 @@ pub fn start_config(p: &Vector3<f64>) -> Result<PandaConfig> {
     })
 }
 
-fn finite_cov(c: &Matrix3<f64>) -> bool {
-    c.iter().all(|v| v.is_finite())
-}
-
 /// Run a scenario (its file's folder resolves replay files).
 pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> {
     let wall = std::time::Instant::now();
@@ -165,7 +148,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
     let hand = sc.hand_trajectory(base_dir).map_err(anyhow::Error::msg)?;
     let mut camera = SimCamera::new(sc.camera, seed);
     let mut tracker = Tracker::new(sc.perception.clone())?;
-    let mut planner = Planner::new(planner_cfg, sc.task.clone())?;
+    let planner = Planner::new(planner_cfg, sc.task.clone())?;
     // The robot starts at rest on the task's first point (flange pointing down, as in the ready
     // pose), the joints found by inverse kinematics from the ready pose.
     let first = planner.last().position;
@@ -191,15 +174,12 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         basis.arc_length(&nominal_ctrl),
         sc.nominal_task_time_s(),
     );
-    let mut baseline = baselines::State::default();
-    let mut obstacles: Vec<ObstaclePoint> = Vec::with_capacity(16);
-    let mut lost_since: Option<f64> = None;
-    let mut last_valid: Option<ObstacleEstimate> = None;
     let mut trace = Vec::new();
     let max_ticks = (sc.max_duration_s / dt).round() as usize;
     let mut done_at: Option<f64> = None;
     let mut ee = start.translation.vector;
     let mut setpoint = baselines::Output::from(planner.last());
+    let mut stage = PlannerStage::new(opts.controller, planner, opts.lost_hold_s);
     let mut last_est: Option<ObstacleEstimate> = None;
     let mut last_cmd = bridge.last().motion;
     let mut ticks = 0;
@@ -213,33 +193,6 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         let mut new_setpoint = None;
         if k % ticks_per_plan == 0 {
             let est = tracker.estimate(t)?;
-            // What the controller may treat as the hand: a valid or coasting track; a lost track
-            // for lost_hold_s (a hand that vanished near the robot is not "no hand").
-            let usable = match est.status {
-                TrackStatus::Valid | TrackStatus::Coasting => {
-                    lost_since = None;
-                    last_valid = Some(est);
-                    Some(est)
-                }
-                TrackStatus::Lost => {
-                    let since = *lost_since.get_or_insert(t);
-                    if t - since < opts.lost_hold_s {
-                        last_valid
-                    } else {
-                        None
-                    }
-                }
-                TrackStatus::NoTrack => None,
-            };
-            let usable =
-                usable.filter(|e| e.mean.iter().all(|v| v.is_finite()) && finite_cov(&e.cov));
-            match &usable {
-                Some(e) => obstacle_points(e, &mut obstacles),
-                None => obstacles.clear(),
-            }
-            let robot_in = RobotInput {
-                ee_position: Some(ee),
-            };
             // The bridge's verdict goes back to the planner with the robot state: when the
             // monitor slows or stops the robot, the phase slows with it (it never speeds up).
             let bridge_cap = match bridge.last().mode {
@@ -247,16 +200,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
                 Mode::StaleSetpoint if k == 0 => 1.0,
                 _ => 0.0,
             };
-            let sp = baselines::step(
-                opts.controller,
-                &mut planner,
-                &mut baseline,
-                &obstacles,
-                usable.as_ref(),
-                &robot_in,
-                plan_dt,
-                bridge_cap,
-            )?;
+            let sp = stage.step(t, Some(&est), Some(ee), plan_dt, bridge_cap)?;
             setpoint = sp;
             metrics.planner_step(&setpoint);
             // Done when the planner has finished every pass and the robot is on the goal.

@@ -1,6 +1,313 @@
-//! Message types and service names shared by every process of the pipeline.
+//! Message types and service names shared by every process of the pipeline (DESIGN.md §2, §8).
 //!
-//! Empty for now: the fixed-size `#[repr(C)]`, `ZeroCopySend` payloads with versioned
-//! `#[type_name]`s and the service-name prefix arrive with the multi-process pipeline
-//! (DESIGN.md §2, §8). Nothing here pretends to exist before then.
-#![forbid(unsafe_code)]
+//! Every payload is a fixed-size `#[repr(C)]` struct deriving iceoryx2's `ZeroCopySend`, with
+//! an explicit versioned `#[type_name("hrc::…/vN")]` so that the name does not depend on the
+//! crate path. Every payload starts with a [`Header`]: a sequence number per publisher and the
+//! `CLOCK_MONOTONIC` stamps (ns) of every stage the sample (or the sample it derives from)
+//! passed. Per-stage latency is then a subtraction ([`Header::span`]).
+//!
+//! The derive macro emits an `unsafe impl`, so this crate cannot forbid `unsafe_code`; the only
+//! hand-written `unsafe` is the `clock_gettime` call in [`clock`].
+
+pub mod clock;
+pub mod ipc;
+pub mod topics;
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Index of a stage in [`Header::stamps_ns`].
+#[repr(usize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// The camera exposed the frame (simulated cameras: the simulated exposure time).
+    Capture = 0,
+    /// The camera process published the observation.
+    CameraOut = 1,
+    /// Perception received it.
+    PerceptionIn = 2,
+    /// Perception published the estimate.
+    PerceptionOut = 3,
+    /// The planner received the estimate.
+    PlannerIn = 4,
+    /// The planner published the setpoint.
+    PlannerOut = 5,
+    /// The bridge cycle that used the setpoint started.
+    BridgeIn = 6,
+    /// The bridge wrote the command to the backend.
+    BridgeOut = 7,
+}
+
+/// Number of stamps in a header.
+pub const STAGES: usize = 8;
+
+/// Names of the stages, by index (for tools).
+pub const STAGE_NAMES: [&str; STAGES] = [
+    "capture",
+    "camera_out",
+    "perception_in",
+    "perception_out",
+    "planner_in",
+    "planner_out",
+    "bridge_in",
+    "bridge_out",
+];
+
+/// Common header: sequence number and per-stage monotonic stamps (0 = not passed).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("hrc::Header/v1")]
+pub struct Header {
+    /// Sequence number of this publisher, from 0, +1 per sample.
+    pub seq: u64,
+    /// Sequence number of the marker observation this sample derives from (`u64::MAX` if none).
+    pub source_seq: u64,
+    /// `CLOCK_MONOTONIC` stamps (ns), indexed by [`Stage`].
+    pub stamps_ns: [u64; STAGES],
+}
+
+impl Header {
+    /// A header with no stamps and no source.
+    pub const fn new(seq: u64) -> Self {
+        Self {
+            seq,
+            source_seq: u64::MAX,
+            stamps_ns: [0; STAGES],
+        }
+    }
+    /// Stamp `stage` with `ns`.
+    pub fn stamp(&mut self, stage: Stage, ns: u64) {
+        self.stamps_ns[stage as usize] = ns;
+    }
+    /// The stamp of `stage`, if set.
+    pub fn at(&self, stage: Stage) -> Option<u64> {
+        let v = self.stamps_ns[stage as usize];
+        (v != 0).then_some(v)
+    }
+    /// Nanoseconds from stage `a` to stage `b`, when both are stamped and in order.
+    pub fn span(&self, a: Stage, b: Stage) -> Option<u64> {
+        let (x, y) = (self.at(a)?, self.at(b)?);
+        y.checked_sub(x)
+    }
+    /// Copy the upstream stamps (and source) of `up` into `self`, keeping `self.seq`.
+    pub fn inherit(&mut self, up: &Header) {
+        self.source_seq = up.source_seq;
+        for (d, s) in self.stamps_ns.iter_mut().zip(up.stamps_ns) {
+            if *d == 0 {
+                *d = s;
+            }
+        }
+    }
+}
+
+/// One marker observation from a camera: position in the camera frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("hrc::MarkerObservation/v1")]
+pub struct MarkerObservation {
+    /// Header; `Stage::Capture` is the exposure time.
+    pub header: Header,
+    /// Marker position in the camera frame (m).
+    pub position_cam: [f64; 3],
+    /// Marker id.
+    pub marker_id: u32,
+    /// Reserved (0).
+    pub reserved: u32,
+}
+
+/// Track status codes of [`ObstacleEstimate::status`].
+pub mod track_status {
+    /// No hand seen yet.
+    pub const NO_TRACK: u32 = 0;
+    /// Tracked and updated recently.
+    pub const VALID: u32 = 1;
+    /// Not seen for a while, predicted.
+    pub const COASTING: u32 = 2;
+    /// Not seen for too long.
+    pub const LOST: u32 = 3;
+}
+
+/// Most predictions an estimate carries.
+pub const MAX_PREDICTIONS: usize = 8;
+
+/// The hand estimate in the robot base frame with multistep predictions (DESIGN §4).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("hrc::ObstacleEstimate/v1")]
+pub struct ObstacleEstimate {
+    /// Header (inherits the observation's stamps when an observation caused it).
+    pub header: Header,
+    /// Estimate time (s, monotonic clock).
+    pub time_s: f64,
+    /// Seconds since the last accepted observation.
+    pub age_s: f64,
+    /// Mean (m).
+    pub mean: [f64; 3],
+    /// Covariance, row-major (m²).
+    pub cov: [f64; 9],
+    /// Velocity (m/s).
+    pub velocity: [f64; 3],
+    /// Prediction horizons (s).
+    pub horizon_s: [f64; MAX_PREDICTIONS],
+    /// Predicted means.
+    pub pred_mean: [[f64; 3]; MAX_PREDICTIONS],
+    /// Predicted covariances, row-major.
+    pub pred_cov: [[f64; 9]; MAX_PREDICTIONS],
+    /// Number of valid predictions.
+    pub n_predictions: u32,
+    /// One of [`track_status`].
+    pub status: u32,
+}
+
+/// Most control points a setpoint reports.
+pub const MAX_CONTROL_POINTS: usize = 64;
+/// Most HMM transition probabilities a setpoint reports.
+pub const MAX_TRANSITIONS: usize = 64;
+
+/// The planner's output: the Cartesian setpoint and its diagnostics (DESIGN §3.5).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrc::Setpoint/v1")]
+pub struct Setpoint {
+    /// Header (inherits the estimate's stamps).
+    pub header: Header,
+    /// Position (m).
+    pub position: [f64; 3],
+    /// Velocity (m/s).
+    pub velocity: [f64; 3],
+    /// Acceleration (m/s²).
+    pub acceleration: [f64; 3],
+    /// Speed scale alpha.
+    pub alpha: f64,
+    /// The HMM's raw estimate alpha_hat.
+    pub alpha_hat: f64,
+    /// Path parameter s.
+    pub s: f64,
+    /// Progress along the pass (0..1).
+    pub progress: f64,
+    /// Transition probabilities of the states (count `n_states`).
+    pub transitions: [f64; MAX_TRANSITIONS],
+    /// Control-point displacements from nominal (m, count `n_control`).
+    pub displacements: [[f64; 3]; MAX_CONTROL_POINTS],
+    /// Planner step compute time (ns).
+    pub compute_ns: u64,
+    /// HMM state.
+    pub state: u32,
+    /// Number of HMM states.
+    pub n_states: u32,
+    /// Number of control points.
+    pub n_control: u32,
+    /// Pass number.
+    pub pass: u32,
+    /// 1 when every pass is done.
+    pub done: u32,
+    /// 1 when the planner runs cautious (obstacle stream stale).
+    pub cautious: u32,
+}
+
+impl Default for Setpoint {
+    fn default() -> Self {
+        Self {
+            header: Header::new(0),
+            position: [0.0; 3],
+            velocity: [0.0; 3],
+            acceleration: [0.0; 3],
+            alpha: 0.0,
+            alpha_hat: 0.0,
+            s: 0.0,
+            progress: 0.0,
+            transitions: [0.0; MAX_TRANSITIONS],
+            displacements: [[0.0; 3]; MAX_CONTROL_POINTS],
+            compute_ns: 0,
+            state: 0,
+            n_states: 0,
+            n_control: 0,
+            pass: 0,
+            done: 0,
+            cautious: 0,
+        }
+    }
+}
+
+/// Flags of [`RobotCommand::flags`].
+pub mod command_flags {
+    /// Clear a robot error before executing (after a reflex).
+    pub const RECOVER: u32 = 1;
+}
+
+/// One 1 kHz command from the bridge to a robot (the simulated cell's Panda).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("hrc::RobotCommand/v1")]
+pub struct RobotCommand {
+    /// Header (inherits the setpoint's stamps).
+    pub header: Header,
+    /// `O_T_EE_c`, column-major 4×4.
+    pub o_t_ee: [f64; 16],
+    /// Bridge cycle counter.
+    pub cycle: u64,
+    /// [`command_flags`].
+    pub flags: u32,
+    /// Reserved (0).
+    pub reserved: u32,
+}
+
+/// Bridge modes of [`RobotState::mode`].
+pub mod bridge_mode {
+    /// Following the planner.
+    pub const TRACKING: u32 = 0;
+    /// Setpoints stale: controlled stop.
+    pub const STALE_SETPOINT: u32 = 1;
+    /// Obstacle stream stale: controlled stop.
+    pub const STALE_OBSTACLE: u32 = 2;
+    /// Inside the protective separation: controlled stop.
+    pub const PROTECTIVE_STOP: u32 = 3;
+}
+
+/// The measured robot state: from a robot to the bridge (feedback) and from the bridge to
+/// everyone (with the bridge's cycle timing).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("hrc::RobotState/v1")]
+pub struct RobotState {
+    /// Header (the bridge's state inherits the command's stamps).
+    pub header: Header,
+    /// Measured flange pose, column-major 4×4.
+    pub o_t_ee: [f64; 16],
+    /// Joint positions (rad).
+    pub q: [f64; 7],
+    /// Commanded Cartesian velocity (m/s) of this cycle.
+    pub command_velocity: [f64; 3],
+    /// Commanded Cartesian acceleration (m/s²) of this cycle.
+    pub command_acceleration: [f64; 3],
+    /// When this cycle should have started (ns, monotonic).
+    pub deadline_ns: u64,
+    /// Robot-side cycle counter.
+    pub cycle: u64,
+    /// Robot errors so far (reflexes), and cycles whose command broke a Panda limit.
+    pub robot_errors: u64,
+    /// Bridge cycles whose work overran the period.
+    pub overruns: u64,
+    /// One of [`bridge_mode`].
+    pub mode: u32,
+    /// 1 while the robot is in an error state.
+    pub error: u32,
+}
+
+/// Ground truth of the simulated cell (simulation only).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("hrc::GroundTruth/v1")]
+pub struct GroundTruth {
+    /// Header.
+    pub header: Header,
+    /// Scenario time (s) since the cell started the scenario.
+    pub scenario_time_s: f64,
+    /// True hand (marker) position in the base frame (m).
+    pub hand: [f64; 3],
+    /// Simulated flange position (m).
+    pub ee: [f64; 3],
+    /// 1 when a hand is in the cell.
+    pub hand_present: u32,
+    /// 1 once the scenario's hand motion has ended.
+    pub hand_done: u32,
+}
