@@ -23,6 +23,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run one process of the pipeline.
+    Node {
+        #[command(subcommand)]
+        which: NodeKind,
+    },
     /// Run the planner open loop on a task and write the commanded trajectory as CSV
     /// (t, x, y, z, alpha, state, ...). Default task: the paper's Figure 6.
     Plan {
@@ -130,8 +135,38 @@ enum Command {
     },
 }
 
-/// The built-in default scenario of `hrc sim`.
-const DEFAULT_SCENARIO: &str = include_str!("../../sim_robot/scenarios/02_hand_above_ee.toml");
+use launch::nodes::DEFAULT_SCENARIO;
+
+/// The pipeline's processes, each started as `hrc node <name>` (by `hrc up`, a shell script or
+/// a systemd unit).
+#[derive(Subcommand)]
+enum NodeKind {
+    /// The simulated cell: operator, camera, and the simulated Panda answering the bridge.
+    #[command(name = "sim_robot")]
+    SimRobot {
+        #[command(flatten)]
+        common: launch::nodes::Common,
+    },
+    /// Marker observations to obstacle estimates.
+    Perception {
+        #[command(flatten)]
+        common: launch::nodes::Common,
+    },
+    /// Obstacle estimates and robot state to setpoints.
+    Planner {
+        #[command(flatten)]
+        common: launch::nodes::Common,
+    },
+    /// The 1 kHz robot bridge.
+    #[command(name = "robot_bridge")]
+    RobotBridge {
+        #[command(flatten)]
+        common: launch::nodes::Common,
+        /// Backend, replacing the config file's.
+        #[arg(long, value_enum)]
+        backend: Option<launch::nodes::bridge::BackendKind>,
+    },
+}
 
 fn parse_point(s: &str) -> Result<[f64; 3], String> {
     let v: Vec<f64> = s
@@ -163,6 +198,14 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Node { which } => match which {
+            NodeKind::SimRobot { common } => launch::nodes::sim_cell::run(&common),
+            NodeKind::Perception { common } => launch::nodes::perception::run(&common),
+            NodeKind::Planner { common } => launch::nodes::planner::run(&common),
+            NodeKind::RobotBridge { common, backend } => {
+                launch::nodes::bridge::run(&common, backend)
+            }
+        },
         Command::Plan {
             task,
             out,

@@ -99,6 +99,8 @@ impl Ipc {
                 detail: format!("{prefix:?} must be non-empty without whitespace"),
             });
         }
+        // iceoryx2's own log: errors only unless IOX2_LOG_LEVEL says otherwise.
+        set_log_level_from_env_or(LogLevel::Error);
         let removed = cleanup_dead_nodes();
         if removed > 0 {
             tracing::info!(removed, "removed the resources of dead nodes");

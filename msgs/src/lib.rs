@@ -11,6 +11,7 @@
 
 pub mod clock;
 pub mod ipc;
+pub mod rt;
 pub mod topics;
 
 use iceoryx2::prelude::ZeroCopySend;
@@ -287,6 +288,8 @@ pub struct RobotState {
     pub robot_errors: u64,
     /// Bridge cycles whose work overran the period.
     pub overruns: u64,
+    /// The bridge's speed scale (its separation monitor; 1 without it).
+    pub speed_scale: f64,
     /// One of [`bridge_mode`].
     pub mode: u32,
     /// 1 while the robot is in an error state.
@@ -310,4 +313,8 @@ pub struct GroundTruth {
     pub hand_present: u32,
     /// 1 once the scenario's hand motion has ended.
     pub hand_done: u32,
+    /// 1 once every pass is done and the robot settled on the goal.
+    pub finished: u32,
+    /// Reserved (0).
+    pub reserved: u32,
 }

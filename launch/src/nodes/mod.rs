@@ -1,0 +1,73 @@
+//! The pipeline's processes (DESIGN.md §2): the simulated cell, perception, planner and robot
+//! bridge, each run as `hrc node <name>` in its own OS process and connected over iceoryx2.
+//! Each file is the wiring of one process around the same stage objects `hrc sim` steps in
+//! lockstep; the stage logic lives in the libraries.
+
+pub mod bridge;
+pub mod perception;
+pub mod planner;
+pub mod sim_cell;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use msgs::rt::RtConfig;
+use serde::de::DeserializeOwned;
+use sim_robot::scenario::Scenario;
+
+/// The built-in default scenario of `hrc sim`.
+pub const DEFAULT_SCENARIO: &str =
+    include_str!("../../../sim_robot/scenarios/02_hand_above_ee.toml");
+
+/// Options every process takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Common {
+    /// Service-name prefix (one per deployment or test).
+    #[arg(long, default_value = msgs::topics::DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// Scenario file for the stage settings (task, planner, perception, camera, hand); the
+    /// built-in default scenario without it.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// This process's config file (TOML).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+impl Common {
+    /// The scenario and the folder its relative paths resolve against.
+    pub fn scenario(&self) -> Result<(Scenario, PathBuf)> {
+        match &self.scenario {
+            Some(p) => Ok((
+                Scenario::load(p).map_err(anyhow::Error::msg)?,
+                p.parent().map(Path::to_path_buf).unwrap_or_default(),
+            )),
+            None => Ok((
+                Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")
+                    .map_err(anyhow::Error::msg)?,
+                PathBuf::from("."),
+            )),
+        }
+    }
+
+    /// The config file parsed (defaults without one).
+    pub fn config<T: DeserializeOwned + Default>(&self) -> Result<T> {
+        match &self.config {
+            None => Ok(T::default()),
+            Some(p) => {
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading {}", p.display()))?;
+                toml::from_str(&text).with_context(|| format!("in {}", p.display()))
+            }
+        }
+    }
+}
+
+/// Apply real-time settings, warning about each one refused.
+pub fn apply_rt(rt: &RtConfig) -> Result<()> {
+    rt.validate().map_err(anyhow::Error::msg)?;
+    for w in rt.apply() {
+        tracing::warn!("{w}");
+    }
+    Ok(())
+}

@@ -1,0 +1,116 @@
+//! Real-time settings of a process: SCHED_FIFO priority, `mlockall`, CPU affinity. Each is a
+//! configuration option; when the system does not permit it (no `CAP_SYS_NICE`, a low
+//! `RLIMIT_MEMLOCK`, a CPU that does not exist) the process warns and goes on.
+
+use serde::{Deserialize, Serialize};
+
+/// Real-time settings (`[rt]` in a process's config file).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RtConfig {
+    /// SCHED_FIFO priority 1–99 for the whole process; none keeps the normal scheduler.
+    pub sched_fifo_priority: Option<i32>,
+    /// Lock all current and future pages in memory.
+    pub mlockall: bool,
+    /// CPUs to pin the process to; empty leaves the affinity alone.
+    pub cpus: Vec<usize>,
+}
+
+impl RtConfig {
+    /// Check the values (names the field).
+    pub fn validate(&self) -> Result<(), String> {
+        if let Some(p) = self.sched_fifo_priority
+            && !(1..=99).contains(&p)
+        {
+            return Err(format!("rt.sched_fifo_priority must be 1..=99, got {p}"));
+        }
+        if let Some(c) = self.cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
+            return Err(format!("rt.cpus: CPU {c} is out of range"));
+        }
+        Ok(())
+    }
+
+    /// Apply what is configured; returns a warning for each setting the system refused.
+    #[allow(unsafe_code)]
+    pub fn apply(&self) -> Vec<String> {
+        let mut warnings = Vec::new();
+        let os_err = || std::io::Error::last_os_error().to_string();
+        if self.mlockall {
+            // SAFETY: mlockall takes flags only.
+            if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+                warnings.push(format!("mlockall not permitted: {}", os_err()));
+            }
+        }
+        if !self.cpus.is_empty() {
+            // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it (the
+            // CPUs were checked against CPU_SETSIZE), and the pointer and size are the set's.
+            let rc = unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                for &c in &self.cpus {
+                    libc::CPU_SET(c, &mut set);
+                }
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+            };
+            if rc != 0 {
+                warnings.push(format!(
+                    "CPU affinity {:?} refused: {}",
+                    self.cpus,
+                    os_err()
+                ));
+            }
+        }
+        if let Some(p) = self.sched_fifo_priority {
+            let param = libc::sched_param { sched_priority: p };
+            // SAFETY: `param` is a valid sched_param for the call's duration.
+            if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+                warnings.push(format!(
+                    "SCHED_FIFO priority {p} not permitted: {}",
+                    os_err()
+                ));
+            }
+        }
+        warnings
+    }
+}
+
+/// Send signal `sig` (`libc::SIGTERM`, `libc::SIGKILL`, …) to process `pid`.
+#[allow(unsafe_code)]
+pub fn send_signal(pid: u32, sig: i32) -> std::io::Result<()> {
+    let pid = libc::pid_t::try_from(pid).map_err(std::io::Error::other)?;
+    // SAFETY: kill takes plain integers.
+    if unsafe { libc::kill(pid, sig) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// SIGTERM.
+pub const SIGTERM: i32 = libc::SIGTERM;
+/// SIGKILL.
+pub const SIGKILL: i32 = libc::SIGKILL;
+/// SIGINT.
+pub const SIGINT: i32 = libc::SIGINT;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_values_name_the_field_and_refusals_only_warn() {
+        let c = RtConfig {
+            sched_fifo_priority: Some(120),
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("rt.sched_fifo_priority"));
+        // Pinning to CPU 0 is always allowed; applying never panics or fails the process.
+        let ok = RtConfig {
+            cpus: vec![0],
+            ..Default::default()
+        };
+        assert!(ok.validate().is_ok());
+        assert!(ok.apply().is_empty());
+        let e: Result<RtConfig, _> = toml::from_str("mlock = true");
+        assert!(e.unwrap_err().to_string().contains("mlock"));
+    }
+}
