@@ -23,6 +23,68 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Start the pipeline's processes from a launch file (built-in default: the simulated
+    /// cell on the demo scenario), supervise them, record the run to
+    /// runs/<timestamp>/run.mcap and print its summary (the run's metrics) as JSON.
+    Up {
+        /// Launch file (TOML); the built-in default when absent.
+        launch: Option<PathBuf>,
+        /// Stop after this many seconds (otherwise: when the simulated cell finishes, or on
+        /// SIGINT/SIGTERM).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Run folder (recording, logs, summary); runs/<timestamp>/ when absent.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Service prefix, replacing the launch file's.
+        #[arg(long)]
+        prefix: Option<String>,
+    },
+    /// Record every topic to an MCAP file until SIGINT/SIGTERM (started by `hrc up`).
+    Record {
+        /// Service prefix.
+        #[arg(long, default_value = msgs::topics::DEFAULT_PREFIX)]
+        prefix: String,
+        /// Output file; runs/<timestamp>/run.mcap when absent.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Scenario whose task draws the nominal path in the 3D scene.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Period of the 3D scene updates (s).
+        #[arg(long, default_value_t = 0.05)]
+        scene_period: f64,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Per-stage and end-to-end latency, the bridge's period error and message rates of a
+    /// recording.
+    Profile {
+        /// The recording.
+        file: PathBuf,
+        /// Print JSON instead of tables.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Republish the recorded camera observations (or perception estimates) of a recording
+    /// with fresh stamps, to drive perception, planner and bridge without the simulated cell.
+    Replay {
+        /// The recording.
+        file: PathBuf,
+        /// What to republish.
+        #[arg(long, value_enum, default_value_t = launch::replay::What::Markers)]
+        topic: launch::replay::What,
+        /// Service prefix.
+        #[arg(long, default_value = msgs::topics::DEFAULT_PREFIX)]
+        prefix: String,
+        /// Playback speed (1 = as recorded).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Wait this long for the readers before starting (s).
+        #[arg(long, default_value_t = 1.0)]
+        wait: f64,
+    },
     /// Run one process of the pipeline.
     Node {
         #[command(subcommand)]
@@ -198,6 +260,105 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Up {
+            launch: file,
+            duration,
+            out,
+            prefix,
+        } => {
+            let (lf, base) = match &file {
+                Some(p) => (
+                    launch::up::LaunchFile::parse(
+                        &std::fs::read_to_string(p)
+                            .with_context(|| format!("reading {}", p.display()))?,
+                        &p.display().to_string(),
+                    )?,
+                    p.parent().map(PathBuf::from).unwrap_or_default(),
+                ),
+                None => (
+                    launch::up::LaunchFile::parse(
+                        launch::up::DEFAULT_LAUNCH,
+                        "built-in launch file",
+                    )?,
+                    PathBuf::from("."),
+                ),
+            };
+            if let Some(d) = duration {
+                anyhow::ensure!(
+                    d.is_finite() && d > 0.0,
+                    "--duration must be positive, got {d}"
+                );
+            }
+            let out_dir = match out {
+                Some(o) => o,
+                None => launch::record::default_out(&std::env::current_dir()?)
+                    .parent()
+                    .map(PathBuf::from)
+                    .context("run folder")?,
+            };
+            let summary = launch::up::run(
+                &lf,
+                &base,
+                &launch::up::UpOptions {
+                    duration_s: duration,
+                    out_dir: out_dir.clone(),
+                    prefix,
+                    exe: std::env::current_exe()?,
+                },
+            )?;
+            println!("{}", serde_json::to_string_pretty(&summary)?);
+            tracing::info!(
+                passed = summary.passed,
+                gaps = summary.sequence_gaps,
+                "run summary written to {}",
+                out_dir.join("summary.json").display()
+            );
+            Ok(())
+        }
+        Command::Record {
+            prefix,
+            out,
+            scenario,
+            scene_period,
+            duration,
+        } => {
+            anyhow::ensure!(
+                scene_period.is_finite() && scene_period > 0.0,
+                "--scene-period must be positive"
+            );
+            let out = match out {
+                Some(o) => o,
+                None => launch::record::default_out(&std::env::current_dir()?),
+            };
+            let scenario = scenario
+                .map(|p| Scenario::load(&p).map_err(anyhow::Error::msg))
+                .transpose()?;
+            launch::record::run(&launch::record::RecordOptions {
+                prefix,
+                out,
+                scenario,
+                scene_period_s: scene_period,
+                duration_s: duration,
+            })?;
+            Ok(())
+        }
+        Command::Profile { file, json } => {
+            let rec = launch::recording::Recording::load(&file)?;
+            let p = launch::profile::profile(&rec);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&p)?);
+            } else {
+                print!("{}", launch::profile::table(&p));
+            }
+            Ok(())
+        }
+        Command::Replay {
+            file,
+            topic,
+            prefix,
+            speed,
+            wait,
+        } => launch::replay::run(&file, topic, &prefix, speed, wait),
         Command::Node { which } => match which {
             NodeKind::SimRobot { common } => launch::nodes::sim_cell::run(&common),
             NodeKind::Perception { common } => launch::nodes::perception::run(&common),

@@ -68,9 +68,15 @@ message!(
     crate::GroundTruth
 );
 
+/// iceoryx2's own log: errors only, unless `IOX2_LOG_LEVEL` says otherwise.
+pub fn quiet() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
 /// Remove the resources of nodes whose process died (a crashed run, a SIGKILLed stage), so
 /// that a restarted process can take their place. Returns how many were removed.
 pub fn cleanup_dead_nodes() -> usize {
+    quiet();
     let mut n = 0;
     let _ = Node::<Svc>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state
@@ -99,8 +105,6 @@ impl Ipc {
                 detail: format!("{prefix:?} must be non-empty without whitespace"),
             });
         }
-        // iceoryx2's own log: errors only unless IOX2_LOG_LEVEL says otherwise.
-        set_log_level_from_env_or(LogLevel::Error);
         let removed = cleanup_dead_nodes();
         if removed > 0 {
             tracing::info!(removed, "removed the resources of dead nodes");

@@ -69,7 +69,7 @@ impl Default for BridgeNodeConfig {
     }
 }
 
-fn pose_of(m: &[f64; 16]) -> Isometry3<f64> {
+pub fn pose_of(m: &[f64; 16]) -> Isometry3<f64> {
     let r = Matrix3::new(m[0], m[4], m[8], m[1], m[5], m[9], m[2], m[6], m[10]);
     Isometry3::from_parts(
         Translation3::new(m[12], m[13], m[14]),

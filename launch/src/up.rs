@@ -1,0 +1,445 @@
+//! `hrc up`: start the processes of a launch file, supervise them (restart policy per process),
+//! forward SIGINT/SIGTERM, shut down in order, and summarise the run from its recording (the
+//! metrics of DESIGN §7, computed from ground truth exactly as `hrc sim` computes them).
+//!
+//! Shut-down order: planner first (the bridge's watchdog then stops the robot on its own),
+//! then perception, the simulated cell, the bridge, and the recorder last so that it records
+//! everything. Each gets SIGTERM and `stop_timeout_s` before SIGKILL.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use sim_robot::scenario::Scenario;
+
+use crate::baselines::Output;
+use crate::metrics::{MetricsBuilder, RunMetrics};
+use crate::recording::Recording;
+
+/// The built-in default launch file: the simulated cell on the demo scenario, recorded.
+pub const DEFAULT_LAUNCH: &str = include_str!("../launch/default.toml");
+/// The built-in demo scenario of the default launch file.
+pub const DEMO_SCENARIO: &str = include_str!("../scenarios/demo.toml");
+
+/// When a process is restarted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// Never: its exit ends the run.
+    Never,
+    /// After a non-zero exit or a signal.
+    OnFailure,
+    /// After any exit.
+    Always,
+}
+
+/// The processes `hrc up` knows.
+pub const KINDS: [&str; 4] = ["sim_robot", "perception", "planner", "robot_bridge"];
+
+/// One process of a launch file.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessSpec {
+    /// One of [`KINDS`].
+    pub name: String,
+    /// Extra arguments after `hrc node <name> --prefix P --scenario S`.
+    #[serde(default)]
+    pub args: Vec<String>,
+    /// Restart policy.
+    #[serde(default = "default_restart")]
+    pub restart: Restart,
+    /// Most restarts before the run is given up.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// A clean exit (status 0) of this process ends the run (the simulated cell's, when the
+    /// scenario is finished).
+    #[serde(default)]
+    pub ends_run: bool,
+}
+
+fn default_restart() -> Restart {
+    Restart::OnFailure
+}
+fn default_max_restarts() -> u32 {
+    5
+}
+
+/// A launch file.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchFile {
+    /// Service prefix.
+    #[serde(default = "default_prefix")]
+    pub prefix: String,
+    /// Scenario file (relative to the launch file); the built-in demo scenario when absent.
+    pub scenario: Option<PathBuf>,
+    /// Record to `run.mcap` in the run folder.
+    #[serde(default = "yes")]
+    pub record: bool,
+    /// Scene update period of the recording (s).
+    #[serde(default = "default_scene_period")]
+    pub scene_period_s: f64,
+    /// SIGTERM → SIGKILL grace (s).
+    #[serde(default = "default_stop_timeout")]
+    pub stop_timeout_s: f64,
+    /// The processes, in start order.
+    pub process: Vec<ProcessSpec>,
+}
+
+fn default_prefix() -> String {
+    msgs::topics::DEFAULT_PREFIX.into()
+}
+fn yes() -> bool {
+    true
+}
+fn default_scene_period() -> f64 {
+    0.05
+}
+fn default_stop_timeout() -> f64 {
+    3.0
+}
+
+impl LaunchFile {
+    /// Parse and validate (errors name the field).
+    pub fn parse(text: &str, name: &str) -> Result<Self> {
+        let f: Self = toml::from_str(text).with_context(|| format!("in {name}"))?;
+        if f.prefix.is_empty() || f.prefix.contains(char::is_whitespace) {
+            bail!("{name}: prefix must be non-empty without whitespace");
+        }
+        if !(f.scene_period_s.is_finite() && f.scene_period_s > 0.0) {
+            bail!("{name}: scene_period_s must be positive");
+        }
+        if !(f.stop_timeout_s.is_finite() && f.stop_timeout_s > 0.0) {
+            bail!("{name}: stop_timeout_s must be positive");
+        }
+        if f.process.is_empty() {
+            bail!("{name}: process: no processes");
+        }
+        for (i, p) in f.process.iter().enumerate() {
+            if !KINDS.contains(&p.name.as_str()) {
+                bail!(
+                    "{name}: process[{i}].name: unknown process {:?} (one of {KINDS:?})",
+                    p.name
+                );
+            }
+            if f.process[..i].iter().any(|q| q.name == p.name) {
+                bail!("{name}: process[{i}].name: {:?} appears twice", p.name);
+            }
+        }
+        Ok(f)
+    }
+}
+
+/// Options of a run.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    /// Stop after this long (s).
+    pub duration_s: Option<f64>,
+    /// Run folder (the recording, logs, the resolved scenario and the summary).
+    pub out_dir: PathBuf,
+    /// Replace the launch file's prefix.
+    pub prefix: Option<String>,
+    /// The `hrc` executable to start the processes with.
+    pub exe: PathBuf,
+}
+
+/// The summary of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The metrics (DESIGN §7).
+    pub metrics: RunMetrics,
+    /// Safe and done within the scenario's budget.
+    pub passed: bool,
+    /// Restarts by process.
+    pub restarts: BTreeMap<String, u32>,
+    /// Sequence gaps over all topics (the recorder's count).
+    pub sequence_gaps: u64,
+    /// Messages by channel.
+    pub messages: BTreeMap<String, u64>,
+    /// Why the run ended.
+    pub ended: String,
+    /// The recording.
+    pub recording: Option<PathBuf>,
+}
+
+struct Running {
+    spec: ProcessSpec,
+    child: Option<Child>,
+    restarts: u32,
+}
+
+fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .with_context(|| format!("opening {}", log.display()))?;
+    Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(f.try_clone()?)
+        .stderr(f)
+        .env("NO_COLOR", "1")
+        .spawn()
+        .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))
+}
+
+fn stop(child: &mut Child, name: &str, timeout: Duration) {
+    if let Ok(Some(_)) = child.try_wait() {
+        return;
+    }
+    let _ = msgs::rt::send_signal(child.id(), msgs::rt::SIGTERM);
+    let t = Instant::now();
+    while t.elapsed() < timeout {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    tracing::warn!(name, "did not stop within {timeout:?}: SIGKILL");
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// Run a launch file. `base` resolves the launch file's relative paths.
+pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Summary> {
+    std::fs::create_dir_all(&opts.out_dir)
+        .with_context(|| format!("creating {}", opts.out_dir.display()))?;
+    let prefix = opts.prefix.clone().unwrap_or_else(|| file.prefix.clone());
+    // The scenario every process uses, copied into the run folder.
+    let (scenario_text, scenario_name) = match &file.scenario {
+        Some(p) => {
+            let p = base.join(p);
+            (
+                std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?,
+                p.display().to_string(),
+            )
+        }
+        None => (DEMO_SCENARIO.to_string(), "built-in cell-demo".to_string()),
+    };
+    let sc = Scenario::parse(&scenario_text, &scenario_name).map_err(anyhow::Error::msg)?;
+    let sc_path = opts.out_dir.join("scenario.toml");
+    std::fs::write(&sc_path, &scenario_text)?;
+    std::fs::write(opts.out_dir.join("launch.toml"), toml::to_string(file)?)?;
+    let removed = msgs::ipc::cleanup_dead_nodes();
+    if removed > 0 {
+        tracing::info!(removed, "removed the resources of dead nodes");
+    }
+    // The supervisor's own node: it only catches SIGINT/SIGTERM (node.wait fails on them).
+    let ipc = msgs::ipc::Ipc::new("supervisor", &prefix)?;
+    let mcap = opts.out_dir.join("run.mcap");
+    let timeout = Duration::from_secs_f64(file.stop_timeout_s);
+    let mut recorder = if file.record {
+        let args: Vec<String> = vec![
+            "record".into(),
+            "--prefix".into(),
+            prefix.clone(),
+            "--out".into(),
+            mcap.display().to_string(),
+            "--scenario".into(),
+            sc_path.display().to_string(),
+            "--scene-period".into(),
+            file.scene_period_s.to_string(),
+        ];
+        let c = spawn(&opts.exe, &args, &opts.out_dir.join("recorder.log"))?;
+        // Let the recorder subscribe before the first samples flow.
+        std::thread::sleep(Duration::from_millis(500));
+        Some(c)
+    } else {
+        None
+    };
+    let node_args = |spec: &ProcessSpec| -> Vec<String> {
+        let mut a = vec![
+            "node".to_string(),
+            spec.name.clone(),
+            "--prefix".into(),
+            prefix.clone(),
+            "--scenario".into(),
+            sc_path.display().to_string(),
+        ];
+        a.extend(spec.args.iter().cloned());
+        a
+    };
+    let mut procs: Vec<Running> = Vec::new();
+    for spec in &file.process {
+        let child = spawn(
+            &opts.exe,
+            &node_args(spec),
+            &opts.out_dir.join(format!("{}.log", spec.name)),
+        )?;
+        tracing::info!(name = spec.name, pid = child.id(), "started");
+        procs.push(Running {
+            spec: spec.clone(),
+            child: Some(child),
+            restarts: 0,
+        });
+    }
+    let pids: Vec<String> = procs
+        .iter()
+        .map(|p| format!("{}={}", p.spec.name, p.child.as_ref().map_or(0, Child::id)))
+        .collect();
+    std::fs::write(opts.out_dir.join("pids"), pids.join("\n") + "\n")?;
+    let start = Instant::now();
+    let ended: String;
+    let mut failed = false;
+    'supervise: loop {
+        if !ipc.wait(Duration::from_millis(20)) {
+            ended = "signal".into();
+            break;
+        }
+        if opts
+            .duration_s
+            .is_some_and(|d| start.elapsed().as_secs_f64() >= d)
+        {
+            ended = "duration".into();
+            break;
+        }
+        for p in procs.iter_mut() {
+            let Some(child) = p.child.as_mut() else {
+                continue;
+            };
+            let Some(status) = child.try_wait()? else {
+                continue;
+            };
+            p.child = None;
+            if status.success() && p.spec.ends_run {
+                tracing::info!(name = p.spec.name, "finished: ending the run");
+                ended = format!("{} finished", p.spec.name);
+                break 'supervise;
+            }
+            let restart = match p.spec.restart {
+                Restart::Never => false,
+                Restart::OnFailure => !status.success(),
+                Restart::Always => true,
+            };
+            if !restart || p.restarts >= p.spec.max_restarts {
+                tracing::error!(name = p.spec.name, %status, restarts = p.restarts, "exited; not restarting");
+                ended = format!("{} exited ({status})", p.spec.name);
+                failed = !status.success();
+                break 'supervise;
+            }
+            tracing::warn!(name = p.spec.name, %status, "exited; restarting");
+            msgs::ipc::cleanup_dead_nodes();
+            p.restarts += 1;
+            let c = spawn(
+                &opts.exe,
+                &node_args(&p.spec),
+                &opts.out_dir.join(format!("{}.log", p.spec.name)),
+            )?;
+            tracing::info!(name = p.spec.name, pid = c.id(), "restarted");
+            p.child = Some(c);
+        }
+    }
+    tracing::info!(ended, "shutting down");
+    let order = ["planner", "perception", "sim_robot", "robot_bridge"];
+    for name in order {
+        for p in procs.iter_mut().filter(|p| p.spec.name == name) {
+            if let Some(c) = p.child.as_mut() {
+                stop(c, name, timeout);
+            }
+        }
+    }
+    if let Some(c) = recorder.as_mut() {
+        stop(c, "recorder", timeout + Duration::from_secs(5));
+    }
+    let restarts = procs
+        .iter()
+        .map(|p| (p.spec.name.clone(), p.restarts))
+        .collect();
+    let summary = if file.record {
+        let rec = Recording::load(&mcap)?;
+        summarise(&rec, &sc, restarts, ended.clone(), Some(mcap.clone()))?
+    } else {
+        bail!("nothing recorded (record = false), so no summary");
+    };
+    std::fs::write(
+        opts.out_dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    if failed {
+        bail!("the run ended because a process failed: {ended}");
+    }
+    Ok(summary)
+}
+
+/// The metrics of a recorded run of scenario `sc`.
+pub fn summarise(
+    rec: &Recording,
+    sc: &Scenario,
+    restarts: BTreeMap<String, u32>,
+    ended: String,
+    recording: Option<PathBuf>,
+) -> Result<Summary> {
+    let planner = planner::Planner::new(sc.planner.clone(), sc.task.clone())?;
+    let basis = planner.basis();
+    let ctrl = planner.nominal_control_points();
+    let nominal_path: Vec<Vector3<f64>> = (0..=400)
+        .map(|i| basis.eval(ctrl, i as f64 / 400.0).p)
+        .collect();
+    let mut m = MetricsBuilder::new(
+        &nominal_path,
+        basis.arc_length(ctrl),
+        sc.nominal_task_time_s(),
+    );
+    let mut sps: Vec<&crate::wire::SetpointRec> = rec.setpoints.iter().map(|a| &a.rec).collect();
+    sps.sort_by_key(|s| s.header.stamps_ns.planner_out);
+    let mut next = 0;
+    let mut last: Option<&crate::wire::SetpointRec> = None;
+    let mut done_at = None;
+    let mut t_end = 0.0;
+    for tr in rec.truth.iter().map(|a| &a.rec) {
+        let mono = tr.header.stamps_ns.capture;
+        while next < sps.len() && sps[next].header.stamps_ns.planner_out <= mono {
+            let s = sps[next];
+            m.planner_step(&Output {
+                position: Vector3::from(s.position),
+                velocity: Vector3::from(s.velocity),
+                alpha: s.alpha,
+                alpha_hat: s.alpha_hat,
+                state: s.state as usize,
+                done: s.done,
+                compute_ns: (s.compute_us * 1e3) as u64,
+            });
+            last = Some(s);
+            next += 1;
+        }
+        let ee = Vector3::from(tr.ee);
+        if let Some(s) = last
+            && s.done
+            && done_at.is_none()
+            && (ee - Vector3::from(s.position)).norm() < 5e-3
+        {
+            done_at = Some(tr.scenario_time_s);
+        }
+        m.tick(tr.scenario_time_s, &ee, tr.hand.map(Vector3::from).as_ref());
+        t_end = tr.scenario_time_s;
+    }
+    for _ in 0..rec.states.last().map_or(0, |s| s.rec.robot_errors) {
+        m.limit_violation();
+    }
+    let metrics = m.finish(done_at, t_end);
+    let hand_left = sc
+        .hand_trajectory(Path::new("."))
+        .ok()
+        .and_then(|h| h.window())
+        .map_or(0.0, |w| w.1);
+    let deadline = hand_left.max(sc.nominal_task_time_s()) + sc.completion_budget_s;
+    let passed = metrics.safe() && done_at.is_some_and(|d| d <= deadline);
+    Ok(Summary {
+        metrics,
+        passed,
+        restarts,
+        sequence_gaps: rec.gaps(),
+        messages: rec
+            .channels
+            .iter()
+            .map(|c| (c.topic.clone(), c.count))
+            .collect(),
+        ended,
+        recording,
+    })
+}
