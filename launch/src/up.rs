@@ -55,6 +55,9 @@ pub struct ProcessSpec {
     /// Most restarts before the run is given up.
     #[serde(default = "default_max_restarts")]
     pub max_restarts: u32,
+    /// Wait this long before a restart (s), like systemd's `RestartSec`.
+    #[serde(default = "default_restart_delay")]
+    pub restart_delay_s: f64,
     /// A clean exit (status 0) of this process ends the run (the simulated cell's, when the
     /// scenario is finished).
     #[serde(default)]
@@ -66,6 +69,9 @@ fn default_restart() -> Restart {
 }
 fn default_max_restarts() -> u32 {
     5
+}
+fn default_restart_delay() -> f64 {
+    1.0
 }
 
 /// A launch file.
@@ -126,6 +132,9 @@ impl LaunchFile {
                     p.name
                 );
             }
+            if !(p.restart_delay_s.is_finite() && (0.0..=60.0).contains(&p.restart_delay_s)) {
+                bail!("{name}: process[{i}].restart_delay_s must be in [0, 60] s");
+            }
             if f.process[..i].iter().any(|q| q.name == p.name) {
                 bail!("{name}: process[{i}].name: {:?} appears twice", p.name);
             }
@@ -170,6 +179,7 @@ struct Running {
     spec: ProcessSpec,
     child: Option<Child>,
     restarts: u32,
+    restart_at: Option<Instant>,
 }
 
 fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
@@ -276,13 +286,22 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Summary> 
             spec: spec.clone(),
             child: Some(child),
             restarts: 0,
+            restart_at: None,
         });
     }
-    let pids: Vec<String> = procs
-        .iter()
-        .map(|p| format!("{}={}", p.spec.name, p.child.as_ref().map_or(0, Child::id)))
-        .collect();
-    std::fs::write(opts.out_dir.join("pids"), pids.join("\n") + "\n")?;
+    // The current process ids, for operators and tests (`name=pid` per line).
+    let write_pids = |procs: &[Running]| -> Result<()> {
+        let pids: Vec<String> = procs
+            .iter()
+            .map(|p| format!("{}={}", p.spec.name, p.child.as_ref().map_or(0, Child::id)))
+            .collect();
+        crate::atomic_file::write(
+            &opts.out_dir.join("pids"),
+            (pids.join("\n") + "\n").as_bytes(),
+        )?;
+        Ok(())
+    };
+    write_pids(&procs)?;
     let start = Instant::now();
     let ended: String;
     let mut failed = false;
@@ -298,7 +317,22 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Summary> 
             ended = "duration".into();
             break;
         }
+        let mut pids_changed = false;
         for p in procs.iter_mut() {
+            if let Some(at) = p.restart_at
+                && Instant::now() >= at
+            {
+                p.restart_at = None;
+                msgs::ipc::cleanup_dead_nodes();
+                let c = spawn(
+                    &opts.exe,
+                    &node_args(&p.spec),
+                    &opts.out_dir.join(format!("{}.log", p.spec.name)),
+                )?;
+                tracing::info!(name = p.spec.name, pid = c.id(), "restarted");
+                p.child = Some(c);
+                pids_changed = true;
+            }
             let Some(child) = p.child.as_mut() else {
                 continue;
             };
@@ -322,16 +356,17 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Summary> 
                 failed = !status.success();
                 break 'supervise;
             }
-            tracing::warn!(name = p.spec.name, %status, "exited; restarting");
-            msgs::ipc::cleanup_dead_nodes();
+            tracing::warn!(
+                name = p.spec.name,
+                %status,
+                "exited; restarting in {} s",
+                p.spec.restart_delay_s
+            );
             p.restarts += 1;
-            let c = spawn(
-                &opts.exe,
-                &node_args(&p.spec),
-                &opts.out_dir.join(format!("{}.log", p.spec.name)),
-            )?;
-            tracing::info!(name = p.spec.name, pid = c.id(), "restarted");
-            p.child = Some(c);
+            p.restart_at = Some(Instant::now() + Duration::from_secs_f64(p.spec.restart_delay_s));
+        }
+        if pids_changed {
+            write_pids(&procs)?;
         }
     }
     tracing::info!(ended, "shutting down");

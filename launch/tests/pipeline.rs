@@ -1,0 +1,362 @@
+//! The multi-process pipeline end to end: `hrc up` on the default launch file, faults
+//! (SIGKILL of the planner, of perception), agreement with `hrc sim`, replay without the cell.
+//! Each test uses its own service prefix; they run one at a time (a lock) so that the six
+//! processes of one run get the machine's two cores.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use launch::recording::Recording;
+use serde_json::Value;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn hrc() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_hrc"));
+    c.env("NO_COLOR", "1");
+    c
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hrc_pipeline_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn prefix(tag: &str) -> String {
+    format!("hrc_t_{tag}_{}", std::process::id())
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn start_up(out: &Path, tag: &str, duration: f64) -> Child {
+    hrc()
+        .args([
+            "up",
+            "--duration",
+            &duration.to_string(),
+            "--prefix",
+            &prefix(tag),
+            "--out",
+        ])
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(child: Child) -> Value {
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "hrc up failed: {err}");
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("summary: {e}\n{err}"))
+}
+
+fn pid_of(out: &Path, name: &str) -> u32 {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(text) = std::fs::read_to_string(out.join("pids"))
+            && let Some(l) = text.lines().find(|l| l.starts_with(&format!("{name}=")))
+        {
+            return l[name.len() + 1..].parse().unwrap();
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "no pids file");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn kill9(pid: u32) {
+    let s = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(s.success());
+}
+
+/// Scenario time (s) of a monotonic stamp, from the ground truth's own stamps.
+fn scenario_clock(rec: &Recording) -> impl Fn(u64) -> f64 {
+    let t = &rec.truth[0].rec;
+    let t0 = t.header.stamps_ns.capture as f64 * 1e-9 - t.scenario_time_s;
+    move |ns| ns as f64 * 1e-9 - t0
+}
+
+#[test]
+fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("up");
+    let s = finish(start_up(&out, "up", 15.0));
+    let m = &s["metrics"];
+    assert_eq!(m["completed"], true, "every pass completed: {s:#}");
+    assert_eq!(m["limit_violations"], 0, "{s:#}");
+    assert_eq!(s["sequence_gaps"], 0, "{s:#}");
+    assert_eq!(s["passed"], true, "{s:#}");
+    let file = out.join("run.mcap");
+    let rec = Recording::load(&file).unwrap();
+    for t in msgs::topics::ALL {
+        let c = rec.channels.iter().find(|c| c.topic == format!("/hrc/{t}"));
+        assert!(
+            c.is_some_and(|c| c.count > 0),
+            "topic {t} missing: {:?}",
+            rec.channels
+        );
+    }
+    for t in ["/viz/ee", "/viz/scene"] {
+        let c = rec.channels.iter().find(|c| c.topic == t).expect(t);
+        assert!(c.count > 0 && c.encoding == "protobuf", "{c:?}");
+    }
+    assert_eq!(rec.gaps(), 0);
+    // The bridge's commanded stream never broke a Panda limit and nothing non-finite went out.
+    assert!(
+        rec.commands
+            .iter()
+            .all(|c| c.rec.position.iter().all(|v| v.is_finite()))
+    );
+    // The official Python reader sees the same channels, schemas and counts.
+    let py = Command::new("python3")
+        .arg(root().join("launch/tests/check_mcap.py"))
+        .arg(&file)
+        .output();
+    match py {
+        Ok(o) if o.status.success() => {
+            let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+            for c in &rec.channels {
+                let p = &v["channels"][&c.topic];
+                assert_eq!(p["count"], c.count, "{}", c.topic);
+                assert_eq!(p["schema"], c.schema.as_str(), "{}", c.topic);
+                assert_eq!(p["encoding"], c.encoding.as_str(), "{}", c.topic);
+            }
+            assert_eq!(
+                v["channels"]["/viz/scene"]["schema"],
+                "foxglove.SceneUpdate"
+            );
+            assert_eq!(v["channels"]["/viz/ee"]["schema"], "foxglove.PoseInFrame");
+            assert_eq!(v["metadata"]["hrc.recording"]["robot/state.gaps"], "0");
+        }
+        other => {
+            let why = format!("{other:?}");
+            assert!(
+                std::env::var_os("HRC_REQUIRE_PYTHON_MCAP").is_none(),
+                "the Python mcap check is required but failed: {why}"
+            );
+            eprintln!("skipping the Python mcap check: {why}");
+        }
+    }
+    // The profile finds the whole chain for every observation.
+    let o = hrc()
+        .args(["profile", "--json"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let p: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let e2e = p["spans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["from"] == "camera_out" && s["to"] == "bridge_out")
+        .unwrap();
+    // An observation overtaken by the next one before a bridge cycle is never reflected.
+    let n = e2e["latency"]["n"].as_u64().unwrap() as usize;
+    assert!(
+        n * 10 >= rec.markers.len() * 9,
+        "{n} of {} reflected: {e2e}",
+        rec.markers.len()
+    );
+    // Agreement with the lockstep simulation of the same scenario (same seed): both complete;
+    // task time within 0.5 s, minimum distance within 2 cm, the same number of encounters.
+    let o = hrc()
+        .args(["sim", "--json", "--scenario"])
+        .arg(root().join("launch/scenarios/demo.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let sim: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(sim["completed"], true);
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+    let dt = (f(m, "task_time_s") - f(&sim, "task_time_s")).abs();
+    let dd = (f(m, "min_distance_m") - f(&sim, "min_distance_m")).abs();
+    assert!(
+        dt < 0.5,
+        "task time: up {} vs sim {}",
+        m["task_time_s"],
+        sim["task_time_s"]
+    );
+    assert!(
+        dd < 0.02,
+        "min distance: up {} vs sim {}",
+        m["min_distance_m"],
+        sim["min_distance_m"]
+    );
+    assert_eq!(m["encounters"], sim["encounters"]);
+
+    // Replay the recorded camera into perception, planner and a bridge with its own simulated
+    // Panda: no cell, and the robot still stops for the recorded hand.
+    let rp = prefix("replay");
+    let rout = tmp("replay");
+    let sc = out.join("scenario.toml");
+    let mut procs: Vec<Child> = Vec::new();
+    let log = |n: &str| std::fs::File::create(rout.join(format!("{n}.log"))).unwrap();
+    procs.push(
+        hrc()
+            .args(["record", "--prefix", &rp, "--out"])
+            .arg(rout.join("replay.mcap"))
+            .stderr(log("recorder"))
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    for (n, extra) in [
+        ("perception", vec![]),
+        ("planner", vec![]),
+        ("robot_bridge", vec!["--backend", "internal-sim"]),
+    ] {
+        procs.push(
+            hrc()
+                .args(["node", n, "--prefix", &rp, "--scenario"])
+                .arg(&sc)
+                .args(extra)
+                .stderr(log(n))
+                .spawn()
+                .unwrap(),
+        );
+    }
+    let st = hrc()
+        .args(["replay", "--prefix", &rp, "--wait", "1.0"])
+        .arg(&file)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    std::thread::sleep(Duration::from_millis(500));
+    for c in procs.iter_mut().rev() {
+        let _ = Command::new("kill")
+            .args(["-TERM", &c.id().to_string()])
+            .status();
+        let _ = c.wait();
+    }
+    let r2 = Recording::load(&rout.join("replay.mcap")).unwrap();
+    assert_eq!(
+        r2.markers.len(),
+        rec.markers.len(),
+        "every observation replayed"
+    );
+    assert!(
+        r2.truth.is_empty() && r2.feedback.is_empty(),
+        "no simulated cell"
+    );
+    assert!(
+        r2.obstacles.iter().any(|o| o.rec.status == "valid"),
+        "perception tracked the replayed hand"
+    );
+    let min_alpha = r2.setpoints.iter().map(|s| s.rec.alpha).fold(1.0, f64::min);
+    assert!(
+        min_alpha < 0.1,
+        "the planner slowed for the replayed hand: min alpha {min_alpha}"
+    );
+    assert!(
+        r2.states.iter().all(|s| s.rec.robot_errors == 0),
+        "no limit violation"
+    );
+    assert_eq!(r2.gaps(), 0);
+}
+
+#[test]
+fn killing_the_planner_stops_the_robot_within_the_limits_and_the_run_continues() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("kill_planner");
+    let child = start_up(&out, "kp", 12.0);
+    let pid = pid_of(&out, "planner");
+    std::thread::sleep(Duration::from_secs(4));
+    kill9(pid);
+    let s = finish(child);
+    assert_eq!(s["restarts"]["planner"], 1, "{s:#}");
+    assert_eq!(s["metrics"]["limit_violations"], 0, "{s:#}");
+    let rec = Recording::load(&out.join("run.mcap")).unwrap();
+    let states: Vec<_> = rec.states.iter().map(|a| &a.rec).collect();
+    // The bridge noticed the silence and stopped the robot under control.
+    let stale = states
+        .iter()
+        .position(|s| s.mode == msgs::bridge_mode::STALE_SETPOINT && s.cycle > 2000)
+        .expect("the bridge saw stale setpoints after the kill");
+    assert!(states.iter().all(|s| s.robot_errors == 0));
+    let lim = robot_bridge::Limits::BRIDGE_DEFAULT;
+    for w in states.windows(2) {
+        let a = nalgebra::Vector3::from(w[1].command_acceleration);
+        let v = nalgebra::Vector3::from(w[1].command_velocity);
+        assert!(v.norm() <= lim.v_max * (1.0 + 1e-9) && a.norm() <= lim.a_max * (1.0 + 1e-9));
+    }
+    // The restarted planner's setpoints reach the bridge and the robot moves again.
+    let back = states[stale..]
+        .iter()
+        .position(|s| s.mode == msgs::bridge_mode::TRACKING)
+        .expect("tracking again after the restart")
+        + stale;
+    // In between (the supervisor waits 1 s before the restart) the robot came to a stop.
+    let slowest = states[stale..back]
+        .iter()
+        .map(|s| nalgebra::Vector3::from(s.command_velocity).norm())
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        slowest < 1e-3,
+        "the robot never stopped: slowest {slowest} m/s"
+    );
+    let p0 = nalgebra::Vector3::from(states[back].position);
+    let moved = states[back..]
+        .iter()
+        .map(|s| (nalgebra::Vector3::from(s.position) - p0).norm())
+        .fold(0.0, f64::max);
+    assert!(moved > 0.05, "the robot moved {moved} m after the restart");
+    let restarts: u64 = rec.metadata["planner/setpoint.restarts"].parse().unwrap();
+    assert!(restarts >= 1, "{:?}", rec.metadata);
+    assert_eq!(rec.gaps(), 0);
+}
+
+#[test]
+fn killing_perception_makes_the_planner_cautious_until_the_track_returns() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("kill_perception");
+    let child = start_up(&out, "kq", 12.0);
+    let pid = pid_of(&out, "perception");
+    std::thread::sleep(Duration::from_secs(3));
+    kill9(pid);
+    let s = finish(child);
+    assert_eq!(s["restarts"]["perception"], 1, "{s:#}");
+    assert_eq!(s["metrics"]["limit_violations"], 0, "{s:#}");
+    let rec = Recording::load(&out.join("run.mcap")).unwrap();
+    let clock = scenario_clock(&rec);
+    let sps: Vec<_> = rec.setpoints.iter().map(|a| &a.rec).collect();
+    let first = sps
+        .iter()
+        .position(|s| s.cautious && clock(s.header.stamps_ns.planner_out) > 0.5)
+        .expect("the planner turned cautious after the kill");
+    let end = sps[first..]
+        .iter()
+        .position(|s| !s.cautious)
+        .expect("the track came back")
+        + first;
+    // While cautious the phase is held: alpha falls (never rises) and the robot slows.
+    let cautious = &sps[first..end];
+    assert!(cautious.len() > 10, "{} cautious steps", cautious.len());
+    assert!(
+        cautious
+            .windows(2)
+            .all(|w| w[1].alpha <= w[0].alpha + 1e-12)
+    );
+    let a_end = cautious.last().unwrap().alpha;
+    assert!(
+        a_end < cautious[0].alpha || a_end == 0.0,
+        "alpha {} → {a_end}",
+        cautious[0].alpha
+    );
+    assert!(
+        sps[end..].iter().any(|s| s.alpha > 0.5),
+        "the robot resumed"
+    );
+    assert!(rec.states.iter().all(|s| s.rec.robot_errors == 0));
+    assert_eq!(rec.gaps(), 0);
+}
