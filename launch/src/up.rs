@@ -188,8 +188,12 @@ fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
         .append(true)
         .open(log)
         .with_context(|| format!("opening {}", log.display()))?;
+    use std::os::unix::process::CommandExt;
     Command::new(exe)
         .args(args)
+        // Own process group: a terminal's Ctrl-C reaches only the supervisor, which forwards
+        // SIGTERM in the shut-down order.
+        .process_group(0)
         .stdin(Stdio::null())
         .stdout(f.try_clone()?)
         .stderr(f)

@@ -73,6 +73,18 @@ impl RtConfig {
     }
 }
 
+/// Set this thread's timer slack (ns): how late the kernel may wake a sleep to batch wake-ups
+/// (50 µs by default for normal threads). The 1 kHz loop asks for 1 ns.
+#[allow(unsafe_code)]
+pub fn set_timer_slack_ns(ns: u64) -> std::io::Result<()> {
+    // SAFETY: PR_SET_TIMERSLACK takes one integer argument.
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
 /// Send signal `sig` (`libc::SIGTERM`, `libc::SIGKILL`, …) to process `pid`.
 #[allow(unsafe_code)]
 pub fn send_signal(pid: u32, sig: i32) -> std::io::Result<()> {

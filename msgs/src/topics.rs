@@ -24,7 +24,8 @@ impl<T> Clone for Topic<T> {
 impl<T> Copy for Topic<T> {}
 
 impl<T> Topic<T> {
-    const fn new(name: &'static str, notify: bool) -> Self {
+    /// A topic named `name` (under the prefix); `notify` wakes event-driven readers.
+    pub const fn new(name: &'static str, notify: bool) -> Self {
         Self {
             name,
             notify,

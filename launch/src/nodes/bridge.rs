@@ -211,6 +211,9 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
         "spin_us must be below the 1000 µs period"
     );
     super::apply_rt(&cfg.rt)?;
+    if let Err(e) = msgs::rt::set_timer_slack_ns(1) {
+        tracing::warn!("timer slack not set: {e}");
+    }
     let ipc = Ipc::new("robot_bridge", &common.prefix)?;
     let mut backend = match cfg.backend {
         BackendKind::Sim => AnyBackend::Ipc(Box::new(IpcBackend::new(&ipc)?)),

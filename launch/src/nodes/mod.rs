@@ -71,3 +71,39 @@ pub fn apply_rt(rt: &RtConfig) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse<T: DeserializeOwned>(text: &str) -> Result<T, String> {
+        toml::from_str(text).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn the_shipped_config_files_parse_and_unknown_fields_are_named() {
+        let s: sim_cell::SimCellConfig =
+            parse(include_str!("../../config/sim_robot.toml")).unwrap();
+        assert_eq!(s.settle_s, 0.5);
+        let p: perception::PerceptionNodeConfig =
+            parse(include_str!("../../config/perception.toml")).unwrap();
+        assert_eq!(p.period_s, 0.01);
+        let q: planner::PlannerNodeConfig =
+            parse(include_str!("../../config/planner.toml")).unwrap();
+        assert_eq!(q.stale_after_s, 0.1);
+        let b: bridge::BridgeNodeConfig =
+            parse(include_str!("../../config/robot_bridge.toml")).unwrap();
+        assert_eq!(b.backend, bridge::BackendKind::Sim);
+        assert_eq!(
+            b.bridge,
+            robot_bridge::BridgeConfig::default(),
+            "the file shows the defaults"
+        );
+        let e = parse::<planner::PlannerNodeConfig>("stale_after = 0.2").unwrap_err();
+        assert!(e.contains("stale_after"), "{e}");
+        let e = parse::<bridge::BridgeNodeConfig>("[bridge]\nomega_ = 3.0").unwrap_err();
+        assert!(e.contains("omega_"), "{e}");
+        let e = parse::<bridge::BridgeNodeConfig>("backend = \"real\"").unwrap_err();
+        assert!(e.contains("real"), "{e}");
+    }
+}
