@@ -596,6 +596,6 @@ mod tests {
     #[test]
     fn timestamps_are_civil_dates() {
         assert_eq!(timestamp(0), "19700101-000000");
-        assert_eq!(timestamp(1_797_283_199), "20261214-235959");
+        assert_eq!(timestamp(1_797_292_799), "20261214-235959");
     }
 }
