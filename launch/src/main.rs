@@ -306,13 +306,18 @@ fn run(cli: Cli) -> Result<()> {
                     exe: std::env::current_exe()?,
                 },
             )?;
-            println!("{}", serde_json::to_string_pretty(&summary)?);
-            tracing::info!(
-                passed = summary.passed,
-                gaps = summary.sequence_gaps,
-                "run summary written to {}",
-                out_dir.join("summary.json").display()
-            );
+            match summary {
+                Some(summary) => {
+                    println!("{}", serde_json::to_string_pretty(&summary)?);
+                    tracing::info!(
+                        passed = summary.passed,
+                        gaps = summary.sequence_gaps,
+                        "run summary written to {}",
+                        out_dir.join("summary.json").display()
+                    );
+                }
+                None => tracing::info!("not recorded (record = false): no summary"),
+            }
             Ok(())
         }
         Command::Record {

@@ -61,13 +61,12 @@ impl TopicStats {
     }
 }
 
-enum Item {
-    Msg {
-        channel: usize,
-        log_time: u64,
-        publish_time: u64,
-        data: Vec<u8>,
-    },
+/// One encoded message on its way to the writer thread.
+struct Item {
+    channel: usize,
+    log_time: u64,
+    publish_time: u64,
+    data: Vec<u8>,
 }
 
 /// The scene's fixed parts, from the scenario's task.
@@ -190,6 +189,7 @@ impl SceneModel {
             color(0.6, 0.6, 0.6, 1.0),
             0.003,
         ));
+        let mut entities = vec![path];
         if let Some(sp) = sp {
             let n = (sp.n_control as usize).min(self.nominal.len());
             let ctrl: Vec<Vector3<f64>> = self
@@ -207,7 +207,9 @@ impl SceneModel {
             let pts = (0..=200)
                 .map(|i| p3(&self.basis.eval(&ctrl, i as f64 / 200.0).p))
                 .collect();
-            path.lines.push(line(pts, color(0.1, 0.5, 1.0, 1.0), 0.006));
+            entities[0]
+                .lines
+                .push(line(pts, color(0.1, 0.5, 1.0, 1.0), 0.006));
             let mut cps = entity("control_points");
             for c in &ctrl {
                 cps.spheres.push(sphere(
@@ -224,18 +226,9 @@ impl SceneModel {
                 Vector3::repeat(0.02),
                 color(0.0, 0.8, 0.2, 1.0),
             ));
-            return self.finish(vec![path, cps, spe], est, hand, &entity);
+            entities.push(cps);
+            entities.push(spe);
         }
-        self.finish(vec![path], est, hand, &entity)
-    }
-
-    fn finish(
-        &self,
-        mut entities: Vec<fg::SceneEntity>,
-        est: Option<&msgs::ObstacleEstimate>,
-        hand: Option<[f64; 3]>,
-        entity: &dyn Fn(&str) -> fg::SceneEntity,
-    ) -> fg::SceneUpdate {
         let mut deletions = Vec::new();
         match est.filter(|e| matches!(e.status, track_status::VALID | track_status::COASTING)) {
             Some(e) => {
@@ -362,7 +355,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
         std::thread::spawn(move || -> Result<mcap::Writer<BufWriter<std::fs::File>>> {
             let mut seq = vec![0u32; channels.len()];
             for item in rx {
-                let Item::Msg {
+                let Item {
                     channel,
                     log_time,
                     publish_time,
@@ -391,7 +384,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
     let start = now_ns();
     let scene_ns = (opts.scene_period_s * 1e9) as u64;
     let send = |channel: usize, log_time: u64, publish_time: u64, data: Vec<u8>| {
-        let _ = tx.send(Item::Msg {
+        let _ = tx.send(Item {
             channel,
             log_time,
             publish_time,
@@ -469,11 +462,10 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
                 send(5, l, p, d);
                 n_state += 1;
                 if n_state % 10 == 0 {
-                    let pose_ = wire_pose(m);
                     let msg = fg::PoseInFrame {
                         timestamp: stamp(p),
                         frame_id: FRAME.into(),
-                        pose: Some(pose_),
+                        pose: wire_pose(m),
                     };
                     let mut buf = Vec::with_capacity(128);
                     if msg.encode(&mut buf).is_ok() {
@@ -529,9 +521,9 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
     Ok(by_topic)
 }
 
-fn wire_pose(m: &msgs::RobotState) -> fg::Pose {
-    let iso = crate::nodes::bridge::pose_of(&m.o_t_ee);
-    pose(&iso.translation.vector, &iso.rotation).expect("pose")
+fn wire_pose(m: &msgs::RobotState) -> Option<fg::Pose> {
+    let iso = sim_robot::from_matrix(&m.o_t_ee).ok()?;
+    pose(&iso.translation.vector, &iso.rotation)
 }
 
 /// Where `hrc up` and `hrc record` put a recording by default: `runs/<timestamp>/run.mcap`.

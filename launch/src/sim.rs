@@ -96,6 +96,25 @@ pub struct SimRun {
     pub wall_s: f64,
 }
 
+/// The metrics of a run of `sc` (DESIGN §7) against `planner`'s nominal path, and that path
+/// sampled (401 points).
+pub fn metrics_for(planner: &Planner, sc: &Scenario) -> (MetricsBuilder, Vec<Vector3<f64>>) {
+    let basis = planner.basis();
+    let ctrl = planner.nominal_control_points();
+    let path: Vec<Vector3<f64>> = (0..=400)
+        .map(|i| basis.eval(ctrl, i as f64 / 400.0).p)
+        .collect();
+    let m = MetricsBuilder::new(&path, basis.arc_length(ctrl), sc.nominal_task_time_s());
+    (m, path)
+}
+
+/// Whether a run passed: safe, and done within the scenario's budget after the later of the
+/// hand leaving (`hand_left`, s) and the nominal end of the task.
+pub fn passed(sc: &Scenario, hand_left: f64, m: &RunMetrics, done_at: Option<f64>) -> bool {
+    let deadline = hand_left.max(sc.nominal_task_time_s()) + sc.completion_budget_s;
+    m.safe() && done_at.is_some_and(|d| d <= deadline)
+}
+
 /// A simulated Panda whose flange is at `p` with the ready pose's orientation.
 pub fn start_config(p: &Vector3<f64>) -> Result<PandaConfig> {
     use sim_robot::kinematics::{IkSettings, Joints, flange_pose, solve_ik};
@@ -164,16 +183,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
     let mut bridge = Bridge::new(bridge_cfg, &start).map_err(anyhow::Error::msg)?;
     let ticks_per_plan = ((opts.planner_period_s / dt).round() as usize).max(1);
     let plan_dt = ticks_per_plan as f64 * dt;
-    let basis = planner.basis().clone();
-    let nominal_ctrl = planner.nominal_control_points().to_vec();
-    let nominal_path: Vec<Vector3<f64>> = (0..=400)
-        .map(|i| basis.eval(&nominal_ctrl, i as f64 / 400.0).p)
-        .collect();
-    let mut metrics = MetricsBuilder::new(
-        &nominal_path,
-        basis.arc_length(&nominal_ctrl),
-        sc.nominal_task_time_s(),
-    );
+    let (mut metrics, nominal_path) = metrics_for(&planner, sc);
     let mut trace = Vec::new();
     let max_ticks = (sc.max_duration_s / dt).round() as usize;
     let mut done_at: Option<f64> = None;
@@ -221,11 +231,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         let out = *bridge.cycle(t, new_setpoint.as_ref(), obstacle_msg.as_ref(), dt);
         // Independent check of the commanded stream against the Panda's Cartesian limits.
         let m = out.motion;
-        let lim = Limits::PANDA;
-        if (m.p - last_cmd.p).norm() / dt > lim.v_max
-            || m.a.norm() > lim.a_max
-            || (m.a - last_cmd.a).norm() / dt > lim.j_max
-        {
+        if Limits::PANDA.broken_by(&last_cmd, &m, dt) {
             metrics.limit_violation();
         }
         last_cmd = m;
@@ -261,10 +267,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
     let simulated_s = ticks as f64 * dt;
     let hand_left = hand.window().map_or(0.0, |w| w.1);
     let metrics = metrics.finish(done_at, simulated_s);
-    // Passed: safe, and done within the budget after the later of the hand leaving and the
-    // nominal end of the task.
-    let deadline = hand_left.max(sc.nominal_task_time_s()) + sc.completion_budget_s;
-    let passed = metrics.safe() && done_at.is_some_and(|d| d <= deadline);
+    let passed = passed(sc, hand_left, &metrics, done_at);
     Ok(SimRun {
         metrics,
         passed,

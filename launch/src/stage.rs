@@ -26,7 +26,6 @@ pub struct PlannerStage {
     lost_since: Option<f64>,
     last_valid: Option<ObstacleEstimate>,
     lost_hold_s: f64,
-    cautious: bool,
 }
 
 fn finite(e: &ObstacleEstimate) -> bool {
@@ -58,13 +57,7 @@ impl PlannerStage {
             lost_since: None,
             last_valid: None,
             lost_hold_s,
-            cautious: false,
         }
-    }
-
-    /// Whether the last step ran without an estimate.
-    pub fn cautious(&self) -> bool {
-        self.cautious
     }
 
     /// One step at `now` (s) over `dt` (s). `est` is the newest estimate, `None` when the
@@ -78,7 +71,6 @@ impl PlannerStage {
         dt: f64,
         mut bridge_cap: f64,
     ) -> Result<Output> {
-        self.cautious = est.is_none();
         let usable = match est {
             None => {
                 bridge_cap = 0.0;

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use sim_robot::scenario::Scenario;
 
 use crate::baselines::Output;
-use crate::metrics::{MetricsBuilder, RunMetrics};
+use crate::metrics::RunMetrics;
 use crate::recording::Recording;
 
 /// The built-in default launch file: the simulated cell on the demo scenario, recorded.
@@ -220,24 +220,36 @@ fn stop(child: &mut Child, name: &str, timeout: Duration) {
 }
 
 /// Run a launch file. `base` resolves the launch file's relative paths.
-pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Summary> {
+/// Returns the summary when the run was recorded.
+pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Summary>> {
     std::fs::create_dir_all(&opts.out_dir)
         .with_context(|| format!("creating {}", opts.out_dir.display()))?;
     let prefix = opts.prefix.clone().unwrap_or_else(|| file.prefix.clone());
-    // The scenario every process uses, copied into the run folder.
-    let (scenario_text, scenario_name) = match &file.scenario {
+    // The scenario every process uses: the launch file's (its relative paths, such as a
+    // replay CSV, resolve against its own folder), or the built-in demo written into the run
+    // folder. Either way a copy stays in the run folder.
+    let (scenario_text, sc_path) = match &file.scenario {
         Some(p) => {
             let p = base.join(p);
             (
                 std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?,
-                p.display().to_string(),
+                p,
             )
         }
-        None => (DEMO_SCENARIO.to_string(), "built-in cell-demo".to_string()),
+        None => (
+            DEMO_SCENARIO.to_string(),
+            opts.out_dir.join("scenario.toml"),
+        ),
     };
-    let sc = Scenario::parse(&scenario_text, &scenario_name).map_err(anyhow::Error::msg)?;
-    let sc_path = opts.out_dir.join("scenario.toml");
-    std::fs::write(&sc_path, &scenario_text)?;
+    let sc = Scenario::parse(&scenario_text, &sc_path.display().to_string())
+        .map_err(anyhow::Error::msg)?;
+    let sc_dir = sc_path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let hand_left = sc
+        .hand_trajectory(&sc_dir)
+        .map_err(anyhow::Error::msg)?
+        .window()
+        .map_or(0.0, |w| w.1);
+    std::fs::write(opts.out_dir.join("scenario.toml"), &scenario_text)?;
     std::fs::write(opts.out_dir.join("launch.toml"), toml::to_string(file)?)?;
     let removed = msgs::ipc::cleanup_dead_nodes();
     if removed > 0 {
@@ -389,41 +401,42 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Summary> 
         .iter()
         .map(|p| (p.spec.name.clone(), p.restarts))
         .collect();
+    // The summary is computed from the recording; without one there is none.
     let summary = if file.record {
         let rec = Recording::load(&mcap)?;
-        summarise(&rec, &sc, restarts, ended.clone(), Some(mcap.clone()))?
+        let s = summarise(
+            &rec,
+            &sc,
+            hand_left,
+            restarts,
+            ended.clone(),
+            Some(mcap.clone()),
+        )?;
+        std::fs::write(
+            opts.out_dir.join("summary.json"),
+            serde_json::to_string_pretty(&s)?,
+        )?;
+        Some(s)
     } else {
-        bail!("nothing recorded (record = false), so no summary");
+        None
     };
-    std::fs::write(
-        opts.out_dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )?;
     if failed {
         bail!("the run ended because a process failed: {ended}");
     }
     Ok(summary)
 }
 
-/// The metrics of a recorded run of scenario `sc`.
+/// The metrics of a recorded run of scenario `sc` whose hand left at `hand_left` (s).
 pub fn summarise(
     rec: &Recording,
     sc: &Scenario,
+    hand_left: f64,
     restarts: BTreeMap<String, u32>,
     ended: String,
     recording: Option<PathBuf>,
 ) -> Result<Summary> {
     let planner = planner::Planner::new(sc.planner.clone(), sc.task.clone())?;
-    let basis = planner.basis();
-    let ctrl = planner.nominal_control_points();
-    let nominal_path: Vec<Vector3<f64>> = (0..=400)
-        .map(|i| basis.eval(ctrl, i as f64 / 400.0).p)
-        .collect();
-    let mut m = MetricsBuilder::new(
-        &nominal_path,
-        basis.arc_length(ctrl),
-        sc.nominal_task_time_s(),
-    );
+    let (mut m, _) = crate::sim::metrics_for(&planner, sc);
     let mut sps: Vec<&crate::wire::SetpointRec> = rec.setpoints.iter().map(|a| &a.rec).collect();
     sps.sort_by_key(|s| s.header.stamps_ns.planner_out);
     let mut next = 0;
@@ -461,13 +474,7 @@ pub fn summarise(
         m.limit_violation();
     }
     let metrics = m.finish(done_at, t_end);
-    let hand_left = sc
-        .hand_trajectory(Path::new("."))
-        .ok()
-        .and_then(|h| h.window())
-        .map_or(0.0, |w| w.1);
-    let deadline = hand_left.max(sc.nominal_task_time_s()) + sc.completion_budget_s;
-    let passed = metrics.safe() && done_at.is_some_and(|d| d <= deadline);
+    let passed = crate::sim::passed(sc, hand_left, &metrics, done_at);
     Ok(Summary {
         metrics,
         passed,

@@ -3,7 +3,7 @@
 //! `Rec` structs below, which Foxglove plots field by field and our tools read back).
 
 use anyhow::{Result, bail};
-use msgs::{Header, STAGES, Stage, track_status};
+use msgs::{Header, STAGES, track_status};
 use nalgebra::{Matrix3, Vector3};
 use perception::{ObstacleEstimate, TrackStatus};
 use serde::{Deserialize, Serialize};
@@ -389,23 +389,6 @@ impl From<&msgs::GroundTruth> for TruthRec {
     }
 }
 
-/// The stage index of a name (for tools).
-pub fn stage(name: &str) -> Option<Stage> {
-    use Stage::*;
-    [
-        Capture,
-        CameraOut,
-        PerceptionIn,
-        PerceptionOut,
-        PlannerIn,
-        PlannerOut,
-        BridgeIn,
-        BridgeOut,
-    ]
-    .into_iter()
-    .find(|s| msgs::STAGE_NAMES[*s as usize] == name)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -414,8 +397,8 @@ mod tests {
     fn headers_and_estimates_survive_the_round_trip() {
         let mut h = Header::new(7);
         h.source_seq = 3;
-        h.stamp(Stage::Capture, 11);
-        h.stamp(Stage::BridgeOut, 99);
+        h.stamp(msgs::Stage::Capture, 11);
+        h.stamp(msgs::Stage::BridgeOut, 99);
         let r = HeaderRec::from(&h);
         assert_eq!(r.source_seq, Some(3));
         assert_eq!(r.stamps_ns.bridge_out, 99);

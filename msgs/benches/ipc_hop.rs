@@ -58,44 +58,42 @@ fn ours(c: &mut Criterion, name: &str, ping: Topic<Setpoint>, pong: Topic<Setpoi
     echo.join().unwrap();
 }
 
+/// A service with the settings `msgs::ipc` gives every topic, opened raw.
+fn raw_service(
+    node: &Node<Svc>,
+    name: &ServiceName,
+) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Setpoint, ()> {
+    node.service_builder(name)
+        .publish_subscribe::<Setpoint>()
+        .history_size(1)
+        .subscriber_max_buffer_size(msgs::ipc::MAX_BUFFER)
+        .max_publishers(msgs::ipc::MAX_PUBLISHERS)
+        .max_subscribers(msgs::ipc::MAX_SUBSCRIBERS)
+        .max_nodes(msgs::ipc::MAX_PUBLISHERS + msgs::ipc::MAX_SUBSCRIBERS + 2)
+        .open_or_create()
+        .unwrap()
+}
+
 fn raw(c: &mut Criterion) {
     let p = prefix("raw");
-    let open = |node: &Node<Svc>, name: &str| {
-        node.service_builder(&ServiceName::new(&format!("{p}/{name}")).unwrap())
-            .publish_subscribe::<Setpoint>()
-            .history_size(1)
-            .subscriber_max_buffer_size(msgs::ipc::MAX_BUFFER)
-            .max_publishers(msgs::ipc::MAX_PUBLISHERS)
-            .max_subscribers(msgs::ipc::MAX_SUBSCRIBERS)
-            .max_nodes(msgs::ipc::MAX_PUBLISHERS + msgs::ipc::MAX_SUBSCRIBERS + 2)
-            .open_or_create()
-            .unwrap()
-    };
+    let ping_name = ServiceName::new(&format!("{p}/ping")).unwrap();
+    let pong_name = ServiceName::new(&format!("{p}/pong")).unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     let node = NodeBuilder::new().create::<Svc>().unwrap();
-    let ping = open(&node, "ping");
-    let pong = open(&node, "pong");
-    let (ping2, pong2) = (*ping.name(), *pong.name());
+    let ping = raw_service(&node, &ping_name);
+    let pong = raw_service(&node, &pong_name);
     let echo = std::thread::spawn(move || {
         let node = NodeBuilder::new().create::<Svc>().unwrap();
-        let sv = |n: &ServiceName| {
-            node.service_builder(n)
-                .publish_subscribe::<Setpoint>()
-                .history_size(1)
-                .subscriber_max_buffer_size(msgs::ipc::MAX_BUFFER)
-                .max_publishers(msgs::ipc::MAX_PUBLISHERS)
-                .max_subscribers(msgs::ipc::MAX_SUBSCRIBERS)
-                .max_nodes(msgs::ipc::MAX_PUBLISHERS + msgs::ipc::MAX_SUBSCRIBERS + 2)
-                .open_or_create()
-                .unwrap()
-        };
-        let rx = sv(&ping2)
+        let rx = raw_service(&node, &ping_name)
             .subscriber_builder()
             .buffer_size(1)
             .create()
             .unwrap();
-        let tx = sv(&pong2).publisher_builder().create().unwrap();
+        let tx = raw_service(&node, &pong_name)
+            .publisher_builder()
+            .create()
+            .unwrap();
         while !s2.load(Ordering::Relaxed) {
             if let Some(m) = rx.receive().unwrap() {
                 tx.send_copy(*m).unwrap();

@@ -101,8 +101,6 @@ pub fn send_signal(pid: u32, sig: i32) -> std::io::Result<()> {
 pub const SIGTERM: i32 = libc::SIGTERM;
 /// SIGKILL.
 pub const SIGKILL: i32 = libc::SIGKILL;
-/// SIGINT.
-pub const SIGINT: i32 = libc::SIGINT;
 
 #[cfg(test)]
 mod tests {

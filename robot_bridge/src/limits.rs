@@ -57,6 +57,16 @@ impl Limits {
         }
     }
 
+    /// Whether the step from `prev` to `next` over `dt` breaks these limits, judged as the
+    /// robot judges a commanded stream: velocity by backward difference of the position,
+    /// acceleration as commanded, jerk by backward difference of the acceleration. The
+    /// lockstep simulation and the bridge process both count it as a limit violation.
+    pub fn broken_by(&self, prev: &Motion, next: &Motion, dt: f64) -> bool {
+        (next.p - prev.p).norm() / dt > self.v_max
+            || next.a.norm() > self.a_max
+            || (next.a - prev.a).norm() / dt > self.j_max
+    }
+
     /// True if each limit is positive and at most `(1 − margin)` of the Panda's.
     pub fn within_panda(&self, margin: f64) -> bool {
         let p = Self::PANDA.scaled(1.0 - margin);
@@ -188,6 +198,28 @@ mod tests {
     fn defaults_are_inside_the_panda_limits() {
         assert!(Limits::BRIDGE_DEFAULT.within_panda(0.5));
         assert!(!Limits::PANDA.within_panda(0.1));
+    }
+
+    #[test]
+    fn a_step_breaks_the_limits_by_finite_differences() {
+        let l = Limits::BRIDGE_DEFAULT;
+        let dt = 1e-3;
+        let a = Motion::rest(Vector3::zeros());
+        let mut b = a;
+        b.p.x = 0.9 * l.v_max * dt;
+        assert!(!l.broken_by(&a, &b, dt));
+        b.p.x = 1.1 * l.v_max * dt;
+        assert!(l.broken_by(&a, &b, dt), "velocity");
+        let mut c = a;
+        c.a.x = 1.1 * l.j_max * dt;
+        assert!(l.broken_by(&a, &c, dt), "jerk");
+        c.a.x = 0.9 * l.j_max * dt;
+        assert!(!l.broken_by(&a, &c, dt));
+        let mut d = a;
+        d.a.y = 1.1 * l.a_max;
+        let mut e = d;
+        e.a.y = 1.1 * l.a_max;
+        assert!(l.broken_by(&d, &e, dt), "acceleration");
     }
 
     #[test]

@@ -104,7 +104,9 @@ pub fn to_matrix(pose: &Isometry3<f64>) -> [f64; 16] {
     out
 }
 
-fn from_matrix(m: &[f64; 16]) -> Result<Isometry3<f64>, PandaError> {
+/// A pose from a 4×4 column-major homogeneous matrix, refusing non-finite entries and frames
+/// that are not rigid (libfranka's checks).
+pub fn from_matrix(m: &[f64; 16]) -> Result<Isometry3<f64>, PandaError> {
     if m.iter().any(|v| !v.is_finite()) {
         return Err(PandaError::NonFiniteCommand);
     }

@@ -13,5 +13,5 @@ pub mod panda;
 pub mod rng;
 pub mod scenario;
 
-pub use controller::{PandaConfig, PandaState, SimPanda, to_matrix};
+pub use controller::{PandaConfig, PandaState, SimPanda, from_matrix, to_matrix};
 pub use errors::PandaError;

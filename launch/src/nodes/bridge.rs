@@ -16,7 +16,7 @@ use msgs::ipc::{Ipc, Pub, Sub};
 use msgs::{
     Header, RobotCommand, RobotState, Stage, bridge_mode, command_flags, topics, track_status,
 };
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use robot_bridge::{
     Backend, BackendError, Bridge, BridgeConfig, Limits, Measured, Mode, ObstacleIn, SetpointIn,
     SimBackend,
@@ -69,14 +69,6 @@ impl Default for BridgeNodeConfig {
     }
 }
 
-pub fn pose_of(m: &[f64; 16]) -> Isometry3<f64> {
-    let r = Matrix3::new(m[0], m[4], m[8], m[1], m[5], m[9], m[2], m[6], m[10]);
-    Isometry3::from_parts(
-        Translation3::new(m[12], m[13], m[14]),
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
-    )
-}
-
 /// The simulated cell's Panda over iceoryx2: `write` publishes the command and returns the
 /// newest state the cell reported (the previous cycle's, as a real robot's state is).
 pub struct IpcBackend {
@@ -104,12 +96,13 @@ impl IpcBackend {
         })
     }
 
-    fn measured(s: &RobotState) -> Measured {
-        Measured {
-            pose: pose_of(&s.o_t_ee),
+    fn measured(s: &RobotState) -> Result<Measured, BackendError> {
+        Ok(Measured {
+            pose: sim_robot::from_matrix(&s.o_t_ee)
+                .map_err(|e| BackendError::Connection(format!("bad state: {}", e.name())))?,
             q: s.q,
             cycle: s.cycle,
-        }
+        })
     }
 
     fn poll(&mut self) -> Result<(), BackendError> {
@@ -129,7 +122,7 @@ impl Backend for IpcBackend {
         self.poll()?;
         match &self.last {
             Some(s) if s.error != 0 => Err(BackendError::Robot("simulated Panda in error".into())),
-            Some(s) => Ok(Self::measured(s)),
+            Some(s) => Self::measured(s),
             None => Err(BackendError::Connection(
                 "no state from the simulated cell yet".into(),
             )),
@@ -163,7 +156,7 @@ impl Backend for IpcBackend {
             self.seen_errors = s.robot_errors;
             return Err(BackendError::Robot("simulated Panda reflex".into()));
         }
-        Ok(Self::measured(&s))
+        Self::measured(&s)
     }
 
     fn recover(&mut self) -> Result<(), BackendError> {
@@ -297,11 +290,7 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
             1e-3,
         );
         let m = out.motion;
-        let lim = Limits::PANDA;
-        if (m.p - last_cmd.p).norm() / 1e-3 > lim.v_max
-            || m.a.norm() > lim.a_max
-            || (m.a - last_cmd.a).norm() / 1e-3 > lim.j_max
-        {
+        if Limits::PANDA.broken_by(&last_cmd, &m, 1e-3) {
             errors += 1;
         }
         last_cmd = m;
@@ -324,8 +313,7 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
             }
         }
         header.stamp(Stage::BridgeOut, now_ns());
-        let mut o_t_ee = [0.0; 16];
-        o_t_ee.copy_from_slice(meas.pose.to_homogeneous().as_slice());
+        let o_t_ee = sim_robot::to_matrix(&meas.pose);
         let end = now_ns();
         if end > deadline + PERIOD {
             overruns += 1;

@@ -11,6 +11,9 @@ pub mod sim_cell;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetGuard};
+use iceoryx2::waitset::WaitSetRunResult;
+use msgs::ipc::Svc;
 use msgs::rt::RtConfig;
 use serde::de::DeserializeOwned;
 use sim_robot::scenario::Scenario;
@@ -61,6 +64,28 @@ impl Common {
             }
         }
     }
+}
+
+/// Run `step` on every wake-up of `waitset` until it returns `Ok(false)`, fails, or SIGINT or
+/// SIGTERM ends the wait. `step` is told whether the wake-up came from `guard`'s attachment.
+pub fn drive(
+    waitset: &WaitSet<Svc>,
+    guard: &WaitSetGuard<'_, '_, Svc>,
+    mut step: impl FnMut(bool) -> Result<bool>,
+) -> Result<WaitSetRunResult> {
+    let mut failure = None;
+    let r = waitset.wait_and_process(|id| match step(id.has_event_from(guard)) {
+        Ok(true) => CallbackProgression::Continue,
+        Ok(false) => CallbackProgression::Stop,
+        Err(e) => {
+            failure = Some(e);
+            CallbackProgression::Stop
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    r.map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))
 }
 
 /// Apply real-time settings, warning about each one refused.

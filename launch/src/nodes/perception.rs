@@ -59,8 +59,7 @@ pub fn run(common: &Common) -> Result<()> {
         .attach_interval(Duration::from_secs_f64(cfg.period_s))
         .context("attaching the interval")?;
     let mut last_pub = 0u64;
-    let mut failure = None;
-    let mut step = |woke_on_marker: bool| -> Result<()> {
+    let step = |woke_on_marker: bool| -> Result<bool> {
         if woke_on_marker {
             markers.clear_events();
         }
@@ -89,18 +88,9 @@ pub fn run(common: &Common) -> Result<()> {
             out.send(e)?;
             last_pub = now;
         }
-        Ok(())
+        Ok(true)
     };
-    let r = waitset.wait_and_process(|id| match step(id.has_event_from(&on_marker)) {
-        Ok(()) => CallbackProgression::Continue,
-        Err(e) => {
-            failure = Some(e);
-            CallbackProgression::Stop
-        }
-    });
-    if let Some(e) = failure {
-        return Err(e);
-    }
+    let r = super::drive(&waitset, &on_marker, step)?;
     let c = tracker.counters();
     tracing::info!(?r, counters = ?c, "perception stopped");
     Ok(())

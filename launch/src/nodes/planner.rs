@@ -116,9 +116,8 @@ pub fn run(common: &Common) -> Result<()> {
     let mut ee: Option<Vector3<f64>> = None;
     let mut cap = 1.0;
     let mut cautious_since: Option<u64> = None;
-    let mut failure = None;
     tracing::info!(controller = ?cfg.controller, "planner up");
-    let mut step = |woke_on_obstacle: bool| -> Result<()> {
+    let step = |woke_on_obstacle: bool| -> Result<bool> {
         if woke_on_obstacle {
             obstacles.clear_events();
         }
@@ -139,7 +138,7 @@ pub fn run(common: &Common) -> Result<()> {
         let now = now_ns();
         let due = last_step.is_none_or(|l| now.saturating_sub(l) + period_ns / 10 >= period_ns);
         if !(fresh || due) {
-            return Ok(());
+            return Ok(true);
         }
         let dt = last_step.map_or(cfg.period_s, |l| ns_to_s(now - l).clamp(1e-4, 0.05));
         last_step = Some(now);
@@ -184,18 +183,9 @@ pub fn run(common: &Common) -> Result<()> {
         }
         msg.header.stamp(Stage::PlannerOut, now_ns());
         out.send(msg)?;
-        Ok(())
+        Ok(true)
     };
-    let r = waitset.wait_and_process(|id| match step(id.has_event_from(&on_obstacle)) {
-        Ok(()) => CallbackProgression::Continue,
-        Err(e) => {
-            failure = Some(e);
-            CallbackProgression::Stop
-        }
-    });
-    if let Some(e) = failure {
-        return Err(e);
-    }
+    let r = super::drive(&waitset, &on_obstacle, step)?;
     tracing::info!(?r, "planner stopped");
     Ok(())
 }

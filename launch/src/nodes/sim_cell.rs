@@ -46,11 +46,9 @@ impl Default for SimCellConfig {
 }
 
 fn state_msg(m: &Measured, errors: u64, error: bool) -> RobotState {
-    let mut o_t_ee = [0.0; 16];
-    o_t_ee.copy_from_slice(m.pose.to_homogeneous().as_slice());
     RobotState {
         header: Header::new(0),
-        o_t_ee,
+        o_t_ee: sim_robot::to_matrix(&m.pose),
         q: m.q,
         cycle: m.cycle,
         robot_errors: errors,
@@ -100,8 +98,7 @@ pub fn run(common: &Common) -> Result<()> {
         scenario = sc.name,
         "simulated cell up, waiting for the bridge"
     );
-    let mut failure: Option<anyhow::Error> = None;
-    let mut step = |woke_on_command: bool| -> Result<bool> {
+    let step = |woke_on_command: bool| -> Result<bool> {
         let now = now_ns();
         if woke_on_command {
             commands.clear_events();
@@ -195,20 +192,7 @@ pub fn run(common: &Common) -> Result<()> {
         }
         Ok(true)
     };
-    let result = waitset.wait_and_process(|id| match step(id.has_event_from(&on_command)) {
-        Ok(true) => CallbackProgression::Continue,
-        Ok(false) => CallbackProgression::Stop,
-        Err(e) => {
-            failure = Some(e);
-            CallbackProgression::Stop
-        }
-    });
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    match result {
-        Ok(r) => tracing::info!(?r, "simulated cell stopped"),
-        Err(e) => anyhow::bail!("WaitSet: {e:?}"),
-    }
+    let r = super::drive(&waitset, &on_command, step)?;
+    tracing::info!(?r, "simulated cell stopped");
     Ok(())
 }
