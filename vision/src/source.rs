@@ -1,0 +1,261 @@
+//! Frame sources behind one trait: rendered frames ([`RenderedSource`]), a directory of
+//! recorded frames ([`DirectorySource`]) and, with the `v4l` feature, a live V4L2 camera
+//! (`crate::v4l::V4lSource`).
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Isometry3;
+
+use crate::{
+    frame::{Frame, FrameError},
+    pnm,
+    render::{Lighting, Renderer},
+};
+
+/// Something that delivers frames.
+pub trait FrameSource {
+    /// Fill `frame` with the next frame (`Ok(true)`), or say that the source is finished
+    /// (`Ok(false)`). A [`FrameError::Decode`] means this frame is skipped and the next call
+    /// goes on; other errors end the source.
+    fn next_frame(&mut self, frame: &mut Frame) -> Result<bool, FrameError>;
+}
+
+/// Rendered frames at a fixed rate: frame `k` is exposed at `k / fps` and shows the tag at
+/// the pose `pose_at(t)` returns (tag → camera; `None` for no tag in view).
+pub struct RenderedSource<F> {
+    renderer: Renderer,
+    pose_at: F,
+    fps: f64,
+    next: u64,
+    frames: Option<u64>,
+}
+
+impl<F: FnMut(f64) -> Option<Isometry3<f64>>> RenderedSource<F> {
+    /// A source of `frames` frames (`None`: endless) at `fps`.
+    pub fn new(renderer: Renderer, fps: f64, frames: Option<u64>, pose_at: F) -> Self {
+        Self {
+            renderer,
+            pose_at,
+            fps,
+            next: 0,
+            frames,
+        }
+    }
+
+    /// Exposure time of the next frame (s).
+    pub fn next_time(&self) -> f64 {
+        self.next as f64 / self.fps
+    }
+}
+
+impl<F: FnMut(f64) -> Option<Isometry3<f64>>> FrameSource for RenderedSource<F> {
+    fn next_frame(&mut self, frame: &mut Frame) -> Result<bool, FrameError> {
+        if self.frames.is_some_and(|n| self.next >= n) {
+            return Ok(false);
+        }
+        let t = self.next_time();
+        let pose = (self.pose_at)(t);
+        let light = Lighting::vary(self.renderer.config(), t);
+        self.renderer.render(pose.as_ref(), &light, frame);
+        frame.capture_ns = (t * 1e9).round() as u64;
+        frame.seq = self.next;
+        self.next += 1;
+        Ok(true)
+    }
+}
+
+/// Recorded frames: every `*.png` and `*.pgm` file of a directory, in file-name order.
+///
+/// Capture times come from `timestamps.csv` in the directory (lines `file,capture_ns`, a
+/// header line allowed) if present, else from file stems that are integers (ns), else from the
+/// frame index at `fps`. PNGs may be grey, grey+alpha, RGB or RGBA, 8 or 16 bits; colour is
+/// converted to luma (BT.601).
+#[derive(Debug)]
+pub struct DirectorySource {
+    files: Vec<(PathBuf, u64)>,
+    next: usize,
+    bytes: Vec<u8>,
+}
+
+impl DirectorySource {
+    /// Open a directory; `fps` gives the times when nothing else does.
+    pub fn open(dir: &Path, fps: f64) -> Result<Self, FrameError> {
+        let io = |e| FrameError::Io {
+            path: dir.to_path_buf(),
+            source: e,
+        };
+        let mut names: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(io)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "png" | "pgm"))
+            })
+            .collect();
+        names.sort();
+        if names.is_empty() {
+            return Err(FrameError::Config(format!(
+                "{}: no .png or .pgm frames",
+                dir.display()
+            )));
+        }
+        let csv = dir.join("timestamps.csv");
+        let files = if csv.exists() {
+            let text = std::fs::read_to_string(&csv).map_err(|e| FrameError::Io {
+                path: csv.clone(),
+                source: e,
+            })?;
+            let mut stamps = std::collections::HashMap::new();
+            for (i, line) in text.lines().enumerate() {
+                let line = line.trim();
+                if line.is_empty() || (i == 0 && line.starts_with("file")) {
+                    continue;
+                }
+                let bad = || {
+                    FrameError::Config(format!(
+                        "{}:{}: expected `file,capture_ns`, got {line:?}",
+                        csv.display(),
+                        i + 1
+                    ))
+                };
+                let (f, ns) = line.split_once(',').ok_or_else(bad)?;
+                let ns: u64 = ns.trim().parse().map_err(|_| bad())?;
+                stamps.insert(f.trim().to_string(), ns);
+            }
+            names
+                .into_iter()
+                .map(|p| {
+                    let name = p
+                        .file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .to_string();
+                    match stamps.get(&name) {
+                        Some(&ns) => Ok((p, ns)),
+                        None => Err(FrameError::Config(format!(
+                            "{}: no line for {name}",
+                            csv.display()
+                        ))),
+                    }
+                })
+                .collect::<Result<Vec<_>, _>>()?
+        } else {
+            let stems: Option<Vec<u64>> = names
+                .iter()
+                .map(|p| p.file_stem()?.to_str()?.parse().ok())
+                .collect();
+            match stems {
+                Some(ns) => names.into_iter().zip(ns).collect(),
+                None => {
+                    if !(fps.is_finite() && fps > 0.0) {
+                        return Err(FrameError::Config("fps is out of range".into()));
+                    }
+                    names
+                        .into_iter()
+                        .enumerate()
+                        .map(|(i, p)| (p, (i as f64 / fps * 1e9).round() as u64))
+                        .collect()
+                }
+            }
+        };
+        Ok(Self {
+            files,
+            next: 0,
+            bytes: Vec::new(),
+        })
+    }
+
+    /// Frames in the directory.
+    pub fn len(&self) -> usize {
+        self.files.len()
+    }
+
+    /// Is it empty (never, once opened)?
+    pub fn is_empty(&self) -> bool {
+        self.files.is_empty()
+    }
+}
+
+fn decode_png(bytes: &[u8], frame: &mut Frame) -> Result<(), String> {
+    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    dec.set_transformations(png::Transformations::EXPAND);
+    let mut reader = dec.read_info().map_err(|e| e.to_string())?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| "image too large".to_string())?;
+    let mut buf = vec![0; size];
+    let info = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
+    let (w, h) = (info.width, info.height);
+    let bps = match info.bit_depth {
+        png::BitDepth::Sixteen => 2,
+        _ => 1,
+    };
+    let ch = info.color_type.samples();
+    let sample = |i: usize| -> f64 {
+        if bps == 2 {
+            u16::from_be_bytes([buf[2 * i], buf[2 * i + 1]]) as f64 / 257.0
+        } else {
+            buf[i] as f64
+        }
+    };
+    frame.resize(w, h);
+    for i in 0..(w as usize * h as usize) {
+        let v = match ch {
+            1 | 2 => sample(i * ch),
+            _ => 0.299 * sample(i * ch) + 0.587 * sample(i * ch + 1) + 0.114 * sample(i * ch + 2),
+        };
+        frame.data[i] = v.round().clamp(0.0, 255.0) as u8;
+    }
+    Ok(())
+}
+
+impl FrameSource for DirectorySource {
+    fn next_frame(&mut self, frame: &mut Frame) -> Result<bool, FrameError> {
+        let Some((path, ns)) = self.files.get(self.next).cloned() else {
+            return Ok(false);
+        };
+        self.next += 1;
+        frame.seq = self.next as u64 - 1;
+        frame.capture_ns = ns;
+        self.bytes = std::fs::read(&path).map_err(|e| FrameError::Io {
+            path: path.clone(),
+            source: e,
+        })?;
+        let is_png = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+        let res = if is_png {
+            decode_png(&self.bytes, frame)
+        } else {
+            let mut px = std::mem::take(&mut frame.data);
+            let r = pnm::decode_pgm(&self.bytes, &mut px);
+            frame.data = px;
+            r.map(|(w, h)| {
+                frame.width = w;
+                frame.height = h;
+            })
+        };
+        res.map_err(|reason| FrameError::Decode { path, reason })?;
+        Ok(true)
+    }
+}
+
+/// Write a frame as PNG (8-bit grey).
+pub fn write_png(path: &Path, frame: &Frame) -> Result<(), FrameError> {
+    let io = |e| FrameError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let file = std::fs::File::create(path).map_err(io)?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), frame.width, frame.height);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Eight);
+    let enc_err = |e: png::EncodingError| FrameError::Decode {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    let mut w = enc.write_header().map_err(enc_err)?;
+    w.write_image_data(&frame.data).map_err(enc_err)?;
+    w.finish().map_err(enc_err)
+}
