@@ -130,6 +130,10 @@ enum Command {
         /// Switch the ISO/TS 15066 monitor in the bridge on.
         #[arg(long)]
         ssm: bool,
+        /// Where camera observations come from, replacing the scenario's `camera.source`:
+        /// `markers` (noise model) or `rendered` (rendered frames through the AprilTag detector).
+        #[arg(long, value_enum)]
+        camera: Option<CameraArg>,
         /// Print one JSON object with the metrics on standard output.
         #[arg(long)]
         json: bool,
@@ -201,6 +205,24 @@ use launch::nodes::DEFAULT_SCENARIO;
 
 /// The pipeline's processes, each started as `hrc node <name>` (by `hrc up`, a shell script or
 /// a systemd unit).
+/// `hrc sim --camera`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum CameraArg {
+    /// The noise model.
+    Markers,
+    /// Rendered frames through the AprilTag detector.
+    Rendered,
+}
+
+impl From<CameraArg> for sim_robot::camera::CameraSource {
+    fn from(c: CameraArg) -> Self {
+        match c {
+            CameraArg::Markers => Self::Markers,
+            CameraArg::Rendered => Self::Rendered,
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum NodeKind {
     /// The simulated cell: operator, camera, and the simulated Panda answering the bridge.
@@ -431,10 +453,11 @@ fn run(cli: Cli) -> Result<()> {
             controller,
             seed,
             ssm,
+            camera,
             json,
             out,
         } => {
-            let (sc, dir) = match &scenario {
+            let (mut sc, dir) = match &scenario {
                 Some(p) => (
                     Scenario::load(p)?,
                     p.parent().map(PathBuf::from).unwrap_or_default(),
@@ -448,6 +471,9 @@ fn run(cli: Cli) -> Result<()> {
                 && !(0.0..=1.0).contains(&x)
             {
                 anyhow::bail!("--xi must be in [0, 1], got {x}");
+            }
+            if let Some(c) = camera {
+                sc.camera.source = c.into();
             }
             let opts = SimOptions {
                 controller,
@@ -473,6 +499,10 @@ fn run(cli: Cli) -> Result<()> {
                 passed = run.passed,
                 "simulation finished"
             );
+            tracing::info!(camera = ?run.camera, "camera");
+            if let Some(d) = &run.detector {
+                tracing::info!(detector = ?d, "rendered frames");
+            }
             if json {
                 println!("{}", serde_json::to_string(&run.metrics)?);
             } else {

@@ -18,8 +18,9 @@ use robot_bridge::{
     Backend, Bridge, BridgeConfig, Limits, Mode, ObstacleIn, SetpointIn, SimBackend, SsmConfig,
 };
 use sim_robot::PandaConfig;
-use sim_robot::camera::SimCamera;
+use sim_robot::camera::{CameraCounters, SimCamera};
 use sim_robot::scenario::Scenario;
+use vision::DetectCounters;
 
 use crate::baselines::{self, Controller};
 use crate::metrics::{MetricsBuilder, RunMetrics};
@@ -94,6 +95,10 @@ pub struct SimRun {
     pub simulated_s: f64,
     /// Wall-clock seconds the run took (not part of the deterministic result).
     pub wall_s: f64,
+    /// What the camera did with its frames.
+    pub camera: CameraCounters,
+    /// The detector's counters, when the camera renders.
+    pub detector: Option<DetectCounters>,
 }
 
 /// The metrics of a run of `sc` (DESIGN §7) against `planner`'s nominal path, and that path
@@ -165,7 +170,9 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
     planner_cfg.validate().context("planner settings")?;
     let seed = opts.seed.unwrap_or(sc.seed);
     let hand = sc.hand_trajectory(base_dir).map_err(anyhow::Error::msg)?;
-    let mut camera = SimCamera::new(sc.camera, seed);
+    let mut camera = SimCamera::with_source(sc.camera, &sc.vision, seed)
+        .map_err(anyhow::Error::msg)
+        .context("camera")?;
     let mut tracker = Tracker::new(sc.perception.clone())?;
     let planner = Planner::new(planner_cfg, sc.task.clone())?;
     // The robot starts at rest on the task's first point (flange pointing down, as in the ready
@@ -275,5 +282,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         nominal_path,
         simulated_s,
         wall_s: wall.elapsed().as_secs_f64(),
+        camera: *camera.counters(),
+        detector: camera.rendered().map(|r| *r.counters()),
     })
 }

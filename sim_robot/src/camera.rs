@@ -3,6 +3,10 @@
 //! large errors (up to 4 cm, as the paper saw), burst dropouts (occlusion) and loss outside the
 //! field of view. Output: marker observations in the camera frame, stamped with their capture
 //! time, delivered `latency_s` later. Deterministic given the seed.
+//!
+//! With `source = "rendered"` the noise model is replaced by the real camera path: each frame
+//! is rendered and measured by the AprilTag detector ([`crate::imaging`]); frame rate,
+//! latency and occlusion bursts stay.
 
 use std::collections::VecDeque;
 
@@ -10,12 +14,26 @@ use nalgebra::Vector3;
 use perception::{Extrinsics, MarkerObservation};
 use serde::{Deserialize, Serialize};
 
+use crate::imaging::{RenderedCamera, VisionConfig};
 use crate::rng::Rng;
+
+/// Where the camera's observations come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CameraSource {
+    /// The true marker position plus the configured noise, outliers and field of view.
+    #[default]
+    Markers,
+    /// Rendered frames measured by the AprilTag detector (the scenario's `[vision]` table).
+    Rendered,
+}
 
 /// Camera model.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
+    /// Where observations come from.
+    pub source: CameraSource,
     /// True camera pose in the base frame.
     pub extrinsics: Extrinsics,
     /// Frames per second.
@@ -46,6 +64,7 @@ impl Default for CameraConfig {
     /// A RealSense D435-like colour camera: 30 fps, 40 ms latency, 69° × 42°, a few mm of noise.
     fn default() -> Self {
         Self {
+            source: CameraSource::Markers,
             extrinsics: Extrinsics::default(),
             fps: 30.0,
             latency_s: 0.04,
@@ -128,6 +147,8 @@ pub struct CameraCounters {
     pub occluded: u64,
     /// Observations with a large error.
     pub large_errors: u64,
+    /// Rendered frames the detector rejected.
+    pub undetected: u64,
 }
 
 /// An observation and when it reaches the program.
@@ -140,7 +161,7 @@ pub struct Delivered {
 }
 
 /// The simulated camera.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct SimCamera {
     cfg: CameraConfig,
     rng: Rng,
@@ -150,6 +171,7 @@ pub struct SimCamera {
     counters: CameraCounters,
     tan_h: f64,
     tan_v: f64,
+    rendered: Option<Box<RenderedCamera>>,
 }
 
 impl SimCamera {
@@ -164,8 +186,28 @@ impl SimCamera {
             counters: CameraCounters::default(),
             tan_h: (cfg.fov_h_deg.to_radians() / 2.0).tan(),
             tan_v: (cfg.fov_v_deg.to_radians() / 2.0).tan(),
+            rendered: None,
             cfg,
         }
+    }
+
+    /// The camera `cfg.source` asks for: the noise model, or rendered frames measured by the
+    /// detector with the `vision` settings.
+    pub fn with_source(
+        cfg: CameraConfig,
+        vision: &VisionConfig,
+        seed: u64,
+    ) -> Result<Self, String> {
+        let mut cam = Self::new(cfg, seed);
+        if cfg.source == CameraSource::Rendered {
+            cam.rendered = Some(Box::new(RenderedCamera::new(vision.clone(), seed)?));
+        }
+        Ok(cam)
+    }
+
+    /// The rendered camera, if this camera renders.
+    pub fn rendered(&self) -> Option<&RenderedCamera> {
+        self.rendered.as_deref()
     }
 
     /// Counters.
@@ -221,11 +263,29 @@ impl SimCamera {
             self.counters.occluded += 1;
             return;
         }
+        let iso = self.cfg.extrinsics.isometry();
+        if let Some(r) = self.rendered.as_mut() {
+            // The image decides: out of view, too small or too tilted is simply not detected.
+            let p_cam = iso.inverse_transform_point(&p_base.into()).coords;
+            match r.measure(t, &p_cam) {
+                Some(p) => {
+                    self.counters.observed += 1;
+                    self.queue.push_back(Delivered {
+                        obs: MarkerObservation {
+                            capture_time: t,
+                            position_cam: p,
+                        },
+                        delivery_time: t + self.cfg.latency_s,
+                    });
+                }
+                None => self.counters.undetected += 1,
+            }
+            return;
+        }
         if !self.sees(&p_base) {
             self.counters.out_of_view += 1;
             return;
         }
-        let iso = self.cfg.extrinsics.isometry();
         let mut p = iso.inverse_transform_point(&p_base.into()).coords
             + noise.component_mul(&Vector3::from(self.cfg.noise_sigma_m));
         if large && dir.norm() > 1e-9 {

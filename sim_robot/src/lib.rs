@@ -7,6 +7,7 @@
 pub mod camera;
 pub mod controller;
 pub mod errors;
+pub mod imaging;
 pub mod kinematics;
 pub mod operator;
 pub mod panda;

@@ -11,6 +11,7 @@ use planner::{PlannerConfig, TaskConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::CameraConfig;
+use crate::imaging::VisionConfig;
 use crate::operator::{Anchor, HandMotion, HandTrajectory, Tremor};
 
 /// A scenario.
@@ -45,6 +46,9 @@ pub struct Scenario {
     /// Perception settings.
     #[serde(default)]
     pub perception: TrackerConfig,
+    /// The rendered camera (used when `camera.source = "rendered"`).
+    #[serde(default)]
+    pub vision: VisionConfig,
 }
 
 /// A scenario that cannot be used.
@@ -144,6 +148,7 @@ impl Scenario {
             .validate()
             .map_err(|e| e.to_string().replace("field `", "field `perception."))?;
         self.camera.validate()?;
+        self.vision.validate()?;
         Ok(())
     }
 

@@ -64,7 +64,9 @@ pub fn run(common: &Common) -> Result<()> {
     super::apply_rt(&cfg.rt)?;
     let (sc, dir) = common.scenario()?;
     let hand = sc.hand_trajectory(&dir).map_err(anyhow::Error::msg)?;
-    let mut camera = SimCamera::new(sc.camera, cfg.seed.unwrap_or(sc.seed));
+    let mut camera = SimCamera::with_source(sc.camera, &sc.vision, cfg.seed.unwrap_or(sc.seed))
+        .map_err(anyhow::Error::msg)
+        .context("camera")?;
     let first = Planner::new(sc.planner.clone(), sc.task.clone())?
         .last()
         .position;

@@ -1,0 +1,164 @@
+//! The rendered camera of the simulated cell (DESIGN.md §4.1, §6): instead of a noisy
+//! position, each frame is rendered — the tag36h11 marker on the back of the hand, at its true
+//! pose, through the calibrated pinhole camera — and the real detector and pose solver measure
+//! it. What the perception stage receives is then exactly what a real camera path would give:
+//! detection misses at steep tilts, depth noise that grows with distance, no fixed noise model.
+//!
+//! The tag faces the camera and wobbles: its tilt swings between 0 and `max_tilt_deg` with
+//! period `tilt_period_s`, about an in-plane axis that turns with `axis_period_s`, and it rolls
+//! about its normal with `roll_period_s` (a hand is never held still).
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use vision::{
+    DetectCounters, DetectorConfig, Frame, Intrinsics, Lighting, RenderConfig, Renderer,
+    TagDetector, family::FamilyLayout, render::facing_camera,
+};
+
+/// How the marker moves on the hand.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TagMotion {
+    /// Largest tilt away from facing the camera (deg).
+    pub max_tilt_deg: f64,
+    /// Period of the tilt's swing (s).
+    pub tilt_period_s: f64,
+    /// Period of the tilt axis' turn (s).
+    pub axis_period_s: f64,
+    /// Period of the roll about the tag's normal (s).
+    pub roll_period_s: f64,
+}
+
+impl Default for TagMotion {
+    fn default() -> Self {
+        Self {
+            max_tilt_deg: 45.0,
+            tilt_period_s: 2.3,
+            axis_period_s: 5.9,
+            roll_period_s: 7.3,
+        }
+    }
+}
+
+/// The rendered camera's settings: the `[vision]` table of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionConfig {
+    /// The camera's intrinsics (the true ones render; the detector uses the same, i.e. a
+    /// perfect calibration).
+    pub intrinsics: Intrinsics,
+    /// Rendering: supersampling, noise, blur, light.
+    pub render: RenderConfig,
+    /// The detector and the marker (family, id, size).
+    pub detector: DetectorConfig,
+    /// The marker's motion on the hand.
+    pub tag: TagMotion,
+}
+
+impl Default for VisionConfig {
+    fn default() -> Self {
+        Self {
+            intrinsics: Intrinsics::default(),
+            render: RenderConfig::default(),
+            detector: DetectorConfig::default(),
+            tag: TagMotion::default(),
+        }
+    }
+}
+
+impl VisionConfig {
+    /// Check every field; the error names it.
+    pub fn validate(&self) -> Result<(), String> {
+        self.intrinsics
+            .validate()
+            .map_err(|e| format!("vision.{e}"))?;
+        self.render.validate().map_err(|e| format!("vision.{e}"))?;
+        self.detector
+            .validate()
+            .map_err(|e| format!("vision.{e}"))?;
+        let t = &self.tag;
+        let per = |v: f64| v.is_finite() && v > 0.0;
+        let checks = [
+            (
+                "vision.tag.max_tilt_deg",
+                t.max_tilt_deg.is_finite() && (0.0..=85.0).contains(&t.max_tilt_deg),
+            ),
+            ("vision.tag.tilt_period_s", per(t.tilt_period_s)),
+            ("vision.tag.axis_period_s", per(t.axis_period_s)),
+            ("vision.tag.roll_period_s", per(t.roll_period_s)),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((f, _)) => Err(format!("{f} is out of range")),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Renders and measures one frame at a time.
+#[derive(Debug)]
+pub struct RenderedCamera {
+    renderer: Renderer,
+    detector: TagDetector,
+    frame: Frame,
+    cfg: VisionConfig,
+}
+
+impl RenderedCamera {
+    /// Build from the settings; `seed` drives the sensor noise.
+    pub fn new(cfg: VisionConfig, seed: u64) -> Result<Self, String> {
+        cfg.validate()?;
+        let family = FamilyLayout::by_name(&cfg.detector.family).expect("validated");
+        let renderer = Renderer::new(
+            cfg.intrinsics,
+            cfg.render.clone(),
+            family,
+            cfg.detector.tag_id,
+            cfg.detector.tag_size_m,
+            seed ^ 0x7A6_0000,
+        )?;
+        let detector = TagDetector::new(cfg.detector.clone(), cfg.intrinsics)?;
+        Ok(Self {
+            renderer,
+            detector,
+            frame: Frame::default(),
+            cfg,
+        })
+    }
+
+    /// The tag's pose (tag → camera) when its centre is at `p_cam` at time `t`.
+    pub fn tag_pose(&self, t: f64, p_cam: &Vector3<f64>) -> nalgebra::Isometry3<f64> {
+        let m = &self.cfg.tag;
+        let tau = std::f64::consts::TAU;
+        let tilt = m.max_tilt_deg.to_radians() * (tau * t / m.tilt_period_s).sin().abs();
+        facing_camera(
+            p_cam,
+            tilt,
+            tau * t / m.axis_period_s,
+            0.6 * (tau * t / m.roll_period_s).sin(),
+        )
+    }
+
+    /// Render the frame exposed at `t` with the marker's centre at `p_cam` (camera frame) and
+    /// measure it: the detected tag's position, or `None` when the detector rejects the frame.
+    pub fn measure(&mut self, t: f64, p_cam: &Vector3<f64>) -> Option<Vector3<f64>> {
+        let pose = self.tag_pose(t, p_cam);
+        self.render(t, Some(&pose));
+        self.detector
+            .detect(&self.frame)
+            .ok()
+            .map(|o| o.pose.translation)
+    }
+
+    /// Render the frame exposed at `t` (the tag at `pose`, or no tag) into the internal frame.
+    pub fn render(&mut self, t: f64, pose: Option<&nalgebra::Isometry3<f64>>) -> &Frame {
+        let light = Lighting::vary(self.renderer.config(), t);
+        self.renderer.render(pose, &light, &mut self.frame);
+        self.frame.capture_ns = (t.max(0.0) * 1e9).round() as u64;
+        &self.frame
+    }
+
+    /// The detector's counters.
+    pub fn counters(&self) -> &DetectCounters {
+        self.detector.counters()
+    }
+}
