@@ -41,7 +41,7 @@ impl Default for TagMotion {
 }
 
 /// The rendered camera's settings: the `[vision]` table of a scenario.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VisionConfig {
     /// The camera's intrinsics (the true ones render; the detector uses the same, i.e. a
@@ -53,17 +53,6 @@ pub struct VisionConfig {
     pub detector: DetectorConfig,
     /// The marker's motion on the hand.
     pub tag: TagMotion,
-}
-
-impl Default for VisionConfig {
-    fn default() -> Self {
-        Self {
-            intrinsics: Intrinsics::default(),
-            render: RenderConfig::default(),
-            detector: DetectorConfig::default(),
-            tag: TagMotion::default(),
-        }
-    }
 }
 
 impl VisionConfig {
