@@ -35,19 +35,40 @@ fn root() -> PathBuf {
 }
 
 fn start_up(out: &Path, tag: &str, duration: f64) -> Child {
-    hrc()
-        .args([
-            "up",
-            "--duration",
-            &duration.to_string(),
-            "--prefix",
-            &prefix(tag),
-            "--out",
-        ])
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
+    start_launch(None, out, tag, duration)
+}
+
+fn start_launch(launch: Option<&Path>, out: &Path, tag: &str, duration: f64) -> Child {
+    let mut c = hrc();
+    c.arg("up");
+    if let Some(l) = launch {
+        c.arg(l);
+    }
+    c.args([
+        "--duration",
+        &duration.to_string(),
+        "--prefix",
+        &prefix(tag),
+        "--out",
+    ])
+    .arg(out)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap()
+}
+
+/// The number after `key` in `text` (`key` includes its separator, e.g. "skipped=").
+fn number_after(text: &str, key: &str) -> u64 {
+    let i = text
+        .find(key)
+        .unwrap_or_else(|| panic!("{key} not in {text}"))
+        + key.len();
+    text[i..]
+        .chars()
+        .take_while(char::is_ascii_digit)
+        .collect::<String>()
+        .parse()
         .unwrap()
 }
 
@@ -359,4 +380,60 @@ fn killing_perception_makes_the_planner_cautious_until_the_track_returns() {
     );
     assert!(rec.states.iter().all(|s| s.rec.robot_errors == 0));
     assert_eq!(rec.gaps(), 0);
+}
+
+#[test]
+fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("rendered");
+    let launch = root().join("launch/launch/rendered.toml");
+    let s = finish(start_launch(Some(&launch), &out, "rendered", 14.0));
+    let m = &s["metrics"];
+    assert_eq!(m["limit_violations"], 0, "{s:#}");
+    assert_eq!(s["sequence_gaps"], 0, "{s:#}");
+    for p in ["sim_robot", "perception", "planner", "robot_bridge"] {
+        assert_eq!(s["restarts"][p], 0, "{s:#}");
+    }
+    assert!(m["min_distance_m"].as_f64().unwrap() >= 0.10, "{s:#}");
+
+    // Perception detected the marker in the cell's frames and kept up with them.
+    let log = std::fs::read_to_string(out.join("perception.log")).unwrap();
+    let line = log
+        .lines()
+        .find(|l| l.contains("camera path"))
+        .unwrap_or_else(|| panic!("no camera path report in {log}"));
+    let (frames, observations) = (
+        number_after(line, "frames: "),
+        number_after(line, "observations: "),
+    );
+    let skipped = number_after(line, "skipped=");
+    eprintln!("{line}");
+    assert!(frames > 250, "{line}");
+    assert!(observations > 100, "{line}");
+    assert!(skipped * 100 <= frames, "perception fell behind: {line}");
+    assert_eq!(number_after(line, "degenerate: "), 0, "{line}");
+
+    // Every recorded marker is one of those detections, and the track follows the true hand.
+    let rec = Recording::load(&out.join("run.mcap")).unwrap();
+    assert_eq!(rec.markers.len() as u64, observations);
+    let mut err = Vec::new();
+    for o in rec.obstacles.iter().filter(|o| o.rec.status == "valid") {
+        let i = rec.truth.partition_point(|t| t.log_time < o.log_time);
+        if let Some(h) = rec.truth.get(i).and_then(|t| t.rec.hand) {
+            let d: f64 = (0..3)
+                .map(|k| (o.rec.mean[k] - h[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            err.push(d);
+        }
+    }
+    assert!(err.len() > 100, "{} valid estimates", err.len());
+    err.sort_by(f64::total_cmp);
+    let med = err[err.len() / 2];
+    eprintln!(
+        "pipeline track error: median {:.1} mm over {}",
+        med * 1e3,
+        err.len()
+    );
+    assert!(med < 0.015, "median track error {med}");
 }

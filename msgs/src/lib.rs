@@ -10,6 +10,7 @@
 //! hand-written `unsafe` is the `clock_gettime` call in [`clock`].
 
 pub mod clock;
+pub mod frames;
 pub mod ipc;
 pub mod rt;
 pub mod topics;

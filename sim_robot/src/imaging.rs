@@ -8,7 +8,7 @@
 //! period `tilt_period_s`, about an in-plane axis that turns with `axis_period_s`, and it rolls
 //! about its normal with `roll_period_s` (a hand is never held still).
 
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 use vision::{
     DetectCounters, DetectorConfig, Frame, Intrinsics, Lighting, RenderConfig, Renderer,
@@ -83,18 +83,18 @@ impl VisionConfig {
     }
 }
 
-/// Renders and measures one frame at a time.
+/// Renders the marker on the hand, one frame at a time (no detector: `Send`, for a camera
+/// thread that publishes frames).
 #[derive(Debug)]
-pub struct RenderedCamera {
+pub struct RenderedScene {
     renderer: Renderer,
-    detector: TagDetector,
     frame: Frame,
-    cfg: VisionConfig,
+    motion: TagMotion,
 }
 
-impl RenderedCamera {
+impl RenderedScene {
     /// Build from the settings; `seed` drives the sensor noise.
-    pub fn new(cfg: VisionConfig, seed: u64) -> Result<Self, String> {
+    pub fn new(cfg: &VisionConfig, seed: u64) -> Result<Self, String> {
         cfg.validate()?;
         let family = FamilyLayout::by_name(&cfg.detector.family).expect("validated");
         let renderer = Renderer::new(
@@ -105,18 +105,16 @@ impl RenderedCamera {
             cfg.detector.tag_size_m,
             seed ^ 0x7A6_0000,
         )?;
-        let detector = TagDetector::new(cfg.detector.clone(), cfg.intrinsics)?;
         Ok(Self {
             renderer,
-            detector,
             frame: Frame::default(),
-            cfg,
+            motion: cfg.tag,
         })
     }
 
     /// The tag's pose (tag → camera) when its centre is at `p_cam` at time `t`.
-    pub fn tag_pose(&self, t: f64, p_cam: &Vector3<f64>) -> nalgebra::Isometry3<f64> {
-        let m = &self.cfg.tag;
+    pub fn tag_pose(&self, t: f64, p_cam: &Vector3<f64>) -> Isometry3<f64> {
+        let m = &self.motion;
         let tau = std::f64::consts::TAU;
         let tilt = m.max_tilt_deg.to_radians() * (tau * t / m.tilt_period_s).sin().abs();
         facing_camera(
@@ -127,23 +125,36 @@ impl RenderedCamera {
         )
     }
 
-    /// Render the frame exposed at `t` with the marker's centre at `p_cam` (camera frame) and
-    /// measure it: the detected tag's position, or `None` when the detector rejects the frame.
-    pub fn measure(&mut self, t: f64, p_cam: &Vector3<f64>) -> Option<Vector3<f64>> {
-        let pose = self.tag_pose(t, p_cam);
-        self.render(t, Some(&pose));
-        self.detector
-            .detect(&self.frame)
-            .ok()
-            .map(|o| o.pose.translation)
-    }
-
-    /// Render the frame exposed at `t` (the tag at `pose`, or no tag) into the internal frame.
-    pub fn render(&mut self, t: f64, pose: Option<&nalgebra::Isometry3<f64>>) -> &Frame {
+    /// Render the frame exposed at `t` (the tag at `pose`, or no tag).
+    pub fn render(&mut self, t: f64, pose: Option<&Isometry3<f64>>) -> &Frame {
         let light = Lighting::vary(self.renderer.config(), t);
         self.renderer.render(pose, &light, &mut self.frame);
         self.frame.capture_ns = (t.max(0.0) * 1e9).round() as u64;
         &self.frame
+    }
+}
+
+/// Renders and measures one frame at a time.
+#[derive(Debug)]
+pub struct RenderedCamera {
+    scene: RenderedScene,
+    detector: TagDetector,
+}
+
+impl RenderedCamera {
+    /// Build from the settings; `seed` drives the sensor noise.
+    pub fn new(cfg: VisionConfig, seed: u64) -> Result<Self, String> {
+        let scene = RenderedScene::new(&cfg, seed)?;
+        let detector = TagDetector::new(cfg.detector.clone(), cfg.intrinsics)?;
+        Ok(Self { scene, detector })
+    }
+
+    /// Render the frame exposed at `t` with the marker's centre at `p_cam` (camera frame) and
+    /// measure it: the detected tag's position, or `None` when the detector rejects the frame.
+    pub fn measure(&mut self, t: f64, p_cam: &Vector3<f64>) -> Option<Vector3<f64>> {
+        let pose = self.scene.tag_pose(t, p_cam);
+        let frame = self.scene.render(t, Some(&pose));
+        self.detector.detect(frame).ok().map(|o| o.pose.translation)
     }
 
     /// The detector's counters.

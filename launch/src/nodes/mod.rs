@@ -4,9 +4,11 @@
 //! lockstep; the stage logic lives in the libraries.
 
 pub mod bridge;
+pub mod camera_input;
 pub mod perception;
 pub mod planner;
 pub mod sim_cell;
+pub mod sim_frames;
 
 use std::path::{Path, PathBuf};
 

@@ -1,13 +1,17 @@
 //! `hrc node sim_robot`: the simulated cell. The operator's hand moves by the scenario, the
 //! camera sees its marker (fps, latency, noise, dropouts) and publishes observations, and the
 //! simulated Panda answers every 1 kHz command of the bridge with its measured state. Ground
-//! truth (true hand, flange) goes out for the recorder and the metrics.
+//! truth (true hand, flange) goes out for the recorder and the metrics. With a rendered camera
+//! (`camera.source = "rendered"`) the cell publishes frames instead ([`super::sim_frames`]) and
+//! the perception process detects the marker in them.
 //!
 //! The scenario clock starts with the first command that carries a planner setpoint (the whole
 //! pipeline is up), so the hand arrives when the robot is moving, as in `hrc sim`. The process
 //! ends by itself (exit 0) once every pass is done, the robot settled on the goal and the hand
 //! has left, or at the scenario's `max_duration_s`.
 
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -19,9 +23,9 @@ use nalgebra::Vector3;
 use planner::Planner;
 use robot_bridge::{Backend, Measured, SimBackend};
 use serde::Deserialize;
-use sim_robot::camera::SimCamera;
+use sim_robot::camera::{CameraSource, SimCamera};
 
-use super::Common;
+use super::{Common, sim_frames};
 
 /// `[sim_robot]` process settings.
 #[derive(Debug, Clone, Deserialize)]
@@ -64,9 +68,22 @@ pub fn run(common: &Common) -> Result<()> {
     super::apply_rt(&cfg.rt)?;
     let (sc, dir) = common.scenario()?;
     let hand = sc.hand_trajectory(&dir).map_err(anyhow::Error::msg)?;
-    let mut camera = SimCamera::with_source(sc.camera, &sc.vision, cfg.seed.unwrap_or(sc.seed))
-        .map_err(anyhow::Error::msg)
-        .context("camera")?;
+    let seed = cfg.seed.unwrap_or(sc.seed);
+    let rendered = sc.camera.source == CameraSource::Rendered;
+    // The marker camera runs in the loop; the rendered one in its own thread.
+    let mut camera = SimCamera::new(sc.camera, seed);
+    let clock = Arc::new(sim_frames::Clock::default());
+    let frames = if rendered {
+        Some(sim_frames::spawn(
+            common.prefix.clone(),
+            &sc,
+            hand.clone(),
+            seed,
+            clock.clone(),
+        )?)
+    } else {
+        None
+    };
     let first = Planner::new(sc.planner.clone(), sc.task.clone())?
         .last()
         .position;
@@ -115,6 +132,7 @@ pub fn run(common: &Common) -> Result<()> {
             }
             if t0.is_none() && cmd.header.at(Stage::PlannerOut).is_some() {
                 t0 = Some(now);
+                clock.start_ns.store(now, Ordering::Release);
                 tracing::info!("first planner setpoint reached the robot: scenario clock started");
             }
             if !in_error {
@@ -138,7 +156,10 @@ pub fn run(common: &Common) -> Result<()> {
         }
         let Some(start) = t0 else { return Ok(true) };
         let t = ns_to_s(now.saturating_sub(start));
-        while let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
+        while let Some(d) = (!rendered)
+            .then(|| camera.poll(t, |tc| hand.at(tc)))
+            .flatten()
+        {
             let mut h = Header::new(0);
             h.stamp(
                 Stage::Capture,
@@ -194,7 +215,16 @@ pub fn run(common: &Common) -> Result<()> {
         }
         Ok(true)
     };
-    let r = super::drive(&waitset, &on_command, step)?;
+    let r = super::drive(&waitset, &on_command, step);
+    clock.stop.store(true, Ordering::Relaxed);
+    if let Some(th) = frames {
+        match th.join() {
+            Ok(Ok(n)) => tracing::info!(frames = n, "camera thread stopped"),
+            Ok(Err(e)) => tracing::error!("camera thread: {e:#}"),
+            Err(_) => tracing::error!("camera thread panicked"),
+        }
+    }
+    let r = r?;
     tracing::info!(?r, "simulated cell stopped");
     Ok(())
 }

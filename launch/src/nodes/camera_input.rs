@@ -1,0 +1,176 @@
+//! The perception process's camera path (DESIGN §4.1): frames in — from the simulated cell's
+//! `camera/frames` topic, a directory of recorded frames, or a live V4L2 camera — AprilTag
+//! detection and our planar pose, and the result as a marker observation: published on
+//! `camera/markers` (so recordings, profiling and replay see it) and handed to the tracker.
+//! Rejected frames (undecodable, wrong family or id, degenerate corners, bad pose) are counted
+//! and never become observations.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use msgs::clock::{now_ns, ns_to_s};
+use msgs::ipc::Pub;
+use msgs::{Header, MarkerObservation, Stage};
+use serde::Deserialize;
+use vision::{DetectorConfig, Frame, Intrinsics, TagDetector};
+
+/// Where perception's observations come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Input {
+    /// Follow the scenario: `frames` when its camera renders, else `markers`.
+    #[default]
+    Scenario,
+    /// Marker observations on `camera/markers` (the simulated cell's noise-model camera).
+    Markers,
+    /// Frames on `camera/frames` (the simulated cell's rendered camera).
+    Frames,
+    /// A directory of recorded PNG/PGM frames (`camera.directory`), played at their stamps.
+    Directory,
+    /// A live V4L2 camera (`camera.device`; needs the `v4l` feature).
+    V4l,
+}
+
+/// `[camera]` of the perception process: the calibration and the marker.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraInputConfig {
+    /// Intrinsics (the scenario's `vision.intrinsics` without it). See docs/calibration.md.
+    pub intrinsics: Option<Intrinsics>,
+    /// Detector and marker (the scenario's `vision.detector` without it).
+    pub detector: Option<DetectorConfig>,
+    /// Recorded frames (`input = "directory"`).
+    pub directory: Option<PathBuf>,
+    /// Rate for recorded frames without stamps (fps; 30 without it).
+    pub fps: Option<f64>,
+    /// The V4L2 device (`input = "v4l"`; /dev/video0 without it).
+    pub device: Option<PathBuf>,
+    /// Exposure-to-delivery latency of the live camera (s; 0.03 without it).
+    pub latency_s: Option<f64>,
+}
+
+/// Detection statistics of the process.
+#[derive(Debug)]
+pub struct Stats {
+    /// Frames skipped because a newer one was waiting (perception fell behind).
+    pub skipped: u64,
+    /// Frames a source could not decode.
+    pub undecodable: u64,
+    /// Detection plus pose per frame (µs).
+    pub detect_us: hdrhistogram::Histogram<u64>,
+}
+
+impl Default for Stats {
+    fn default() -> Self {
+        Self {
+            skipped: 0,
+            undecodable: 0,
+            detect_us: hdrhistogram::Histogram::new_with_bounds(1, 10_000_000, 3)
+                .expect("static bounds"),
+        }
+    }
+}
+
+impl Stats {
+    /// p50, p99 and max of the detection time (ms).
+    pub fn detect_ms(&self) -> (f64, f64, f64) {
+        let h = &self.detect_us;
+        let ms = |v: u64| v as f64 / 1e3;
+        (
+            ms(h.value_at_quantile(0.5)),
+            ms(h.value_at_quantile(0.99)),
+            ms(h.max()),
+        )
+    }
+}
+
+/// The detector with the publisher of its observations.
+pub struct Detection {
+    detector: TagDetector,
+    markers: Pub<MarkerObservation>,
+    /// The frame being processed (reused).
+    pub frame: Frame,
+    /// Statistics.
+    pub stats: Stats,
+}
+
+impl Detection {
+    /// A detector for `cfg`, with the scenario's vision settings as defaults.
+    pub fn new(
+        cfg: &CameraInputConfig,
+        vision: &sim_robot::imaging::VisionConfig,
+        markers: Pub<MarkerObservation>,
+    ) -> Result<Self> {
+        let intrinsics = cfg.intrinsics.unwrap_or(vision.intrinsics);
+        let det = cfg
+            .detector
+            .clone()
+            .unwrap_or_else(|| vision.detector.clone());
+        let detector = TagDetector::new(det, intrinsics)
+            .map_err(anyhow::Error::msg)
+            .context("camera")?;
+        Ok(Self {
+            detector,
+            markers,
+            frame: Frame::default(),
+            stats: Stats::default(),
+        })
+    }
+
+    /// The camera's intrinsics.
+    pub fn intrinsics(&self) -> &Intrinsics {
+        self.detector.intrinsics()
+    }
+
+    /// Detect the marker in `self.frame`; an observation is published and returned with the
+    /// frame's stamps (Capture, CameraOut).
+    pub fn process(&mut self, frame_header: &Header) -> Result<Option<MarkerObservation>> {
+        let t0 = now_ns();
+        let r = self.detector.detect(&self.frame);
+        let us = (now_ns().saturating_sub(t0) / 1000).clamp(1, 10_000_000);
+        self.stats.detect_us.saturating_record(us);
+        let obs = match r {
+            Ok(o) => o,
+            Err(e) => {
+                tracing::trace!("frame {}: {e}", frame_header.seq);
+                return Ok(None);
+            }
+        };
+        let mut h = Header::new(0);
+        h.inherit(frame_header);
+        h.source_seq = self.markers.next_seq();
+        let mut msg = MarkerObservation {
+            header: h,
+            position_cam: obs.pose.translation.into(),
+            marker_id: self.detector.config().tag_id,
+            reserved: 0,
+        };
+        msg.header.seq = self.markers.send(msg)?;
+        Ok(Some(msg))
+    }
+
+    /// Count a frame the source could not decode.
+    pub fn undecodable(&mut self) {
+        self.detector.count_bad_frame();
+        self.stats.undecodable += 1;
+    }
+
+    /// Log what happened.
+    pub fn report(&self) {
+        let (p50, p99, max) = self.stats.detect_ms();
+        tracing::info!(
+            counters = ?self.detector.counters(),
+            skipped = self.stats.skipped,
+            undecodable = self.stats.undecodable,
+            detect_ms_p50 = p50,
+            detect_ms_p99 = p99,
+            detect_ms_max = max,
+            "camera path"
+        );
+    }
+}
+
+/// Seconds of the capture stamp (NaN if missing).
+pub fn capture_s(h: &Header) -> f64 {
+    h.at(Stage::Capture).map_or(f64::NAN, ns_to_s)
+}

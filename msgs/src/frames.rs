@@ -1,0 +1,244 @@
+//! Camera frames between processes: `<prefix>/camera/frames`, a slice of 8-bit grey pixels
+//! (`[u8]`, row-major, `width × height`) behind a [`FrameHeader`] user header, with a wake-up
+//! event for the perception process. Frames are large (up to [`MAX_FRAME_BYTES`]), so the
+//! service keeps few of them (history 1, subscriber buffer ≤ [`FRAME_BUFFER`]) and readers
+//! copy the pixels straight out of shared memory into their own buffer.
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::Header;
+use crate::ipc::{Ipc, IpcError, MAX_PUBLISHERS, MAX_SUBSCRIBERS, Svc};
+
+/// Topic name under the prefix.
+pub const FRAMES: &str = "camera/frames";
+/// Largest frame: 1280 × 720 grey.
+pub const MAX_FRAME_BYTES: usize = 1280 * 720;
+/// Frames a subscriber keeps (the newest wins; older ones are counted as dropped).
+pub const FRAME_BUFFER: usize = 2;
+
+/// What travels with a frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("hrc::FrameHeader/v1")]
+pub struct FrameHeader {
+    /// Header; `Stage::Capture` is the exposure, `Stage::CameraOut` the publication.
+    pub header: Header,
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+}
+
+fn err(what: String, e: &dyn core::fmt::Debug) -> IpcError {
+    IpcError {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+type Factory =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], FrameHeader>;
+
+fn service(ipc: &Ipc) -> Result<Factory, IpcError> {
+    let name = format!("{}/{FRAMES}", ipc.prefix());
+    let sn = ServiceName::new(&name).map_err(|e| err(format!("service name {name}"), &e))?;
+    ipc.node()
+        .service_builder(&sn)
+        .publish_subscribe::<[u8]>()
+        .user_header::<FrameHeader>()
+        .history_size(1)
+        .subscriber_max_buffer_size(FRAME_BUFFER)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_PUBLISHERS + MAX_SUBSCRIBERS + 2)
+        .open_or_create()
+        .map_err(|e| err(format!("service {name}"), &e))
+}
+
+fn event(ipc: &Ipc) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+    let name = format!("{}/{FRAMES}/event", ipc.prefix());
+    let sn = ServiceName::new(&name).map_err(|e| err(format!("service name {name}"), &e))?;
+    ipc.node()
+        .service_builder(&sn)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_PUBLISHERS + MAX_SUBSCRIBERS + 2)
+        .open_or_create()
+        .map_err(|e| err(format!("event {name}"), &e))
+}
+
+/// Publishes frames.
+#[derive(Debug)]
+pub struct FramePub {
+    publisher: Publisher<Svc, [u8], FrameHeader>,
+    notifier: Notifier<Svc>,
+    seq: u64,
+}
+
+impl FramePub {
+    /// A frame publisher.
+    pub fn new(ipc: &Ipc) -> Result<Self, IpcError> {
+        let publisher = service(ipc)?
+            .publisher_builder()
+            .initial_max_slice_len(MAX_FRAME_BYTES)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| err("frame publisher".into(), &e))?;
+        let notifier = event(ipc)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err("frame notifier".into(), &e))?;
+        Ok(Self {
+            publisher,
+            notifier,
+            seq: 0,
+        })
+    }
+
+    /// Send `pixels` (`width × height` bytes) with `header` (its `seq` is set here); returns
+    /// the sequence number used.
+    pub fn send(&mut self, mut header: FrameHeader, pixels: &[u8]) -> Result<u64, IpcError> {
+        let n = header.width as usize * header.height as usize;
+        if n == 0 || n != pixels.len() || n > MAX_FRAME_BYTES {
+            return Err(IpcError {
+                what: "frame".into(),
+                detail: format!(
+                    "{}x{} frame with {} bytes (at most {MAX_FRAME_BYTES})",
+                    header.width,
+                    header.height,
+                    pixels.len()
+                ),
+            });
+        }
+        let seq = self.seq;
+        header.header.seq = seq;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(n)
+            .map_err(|e| err("frame loan".into(), &e))?;
+        *sample.user_header_mut() = header;
+        sample
+            .write_from_slice(pixels)
+            .send()
+            .map_err(|e| err("frame send".into(), &e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| err("frame notify".into(), &e))?;
+        self.seq += 1;
+        Ok(seq)
+    }
+}
+
+/// Receives frames.
+#[derive(Debug)]
+pub struct FrameSub {
+    subscriber: Subscriber<Svc, [u8], FrameHeader>,
+    listener: Listener<Svc>,
+}
+
+impl FrameSub {
+    /// A frame subscriber with its wake-up listener.
+    pub fn new(ipc: &Ipc) -> Result<Self, IpcError> {
+        let subscriber = service(ipc)?
+            .subscriber_builder()
+            .buffer_size(FRAME_BUFFER)
+            .create()
+            .map_err(|e| err("frame subscriber".into(), &e))?;
+        let listener = event(ipc)?
+            .listener_builder()
+            .create()
+            .map_err(|e| err("frame listener".into(), &e))?;
+        Ok(Self {
+            subscriber,
+            listener,
+        })
+    }
+
+    /// The newest frame: its header, with the pixels copied into `pixels` (resized). Older
+    /// unread frames are skipped; `skipped` counts them. `None` when nothing is new.
+    pub fn latest(
+        &self,
+        pixels: &mut Vec<u8>,
+        skipped: &mut u64,
+    ) -> Result<Option<FrameHeader>, IpcError> {
+        let mut last = None;
+        while let Some(s) = self
+            .subscriber
+            .receive()
+            .map_err(|e| err("frame receive".into(), &e))?
+        {
+            if last.is_some() {
+                *skipped += 1;
+            }
+            let h = *s.user_header();
+            pixels.clear();
+            pixels.extend_from_slice(s.payload());
+            last = Some(h);
+        }
+        Ok(last)
+    }
+
+    /// The listener to attach to a WaitSet.
+    pub fn listener(&self) -> &Listener<Svc> {
+        &self.listener
+    }
+
+    /// Consume pending wake-up events.
+    pub fn clear_events(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Stage;
+
+    #[test]
+    fn frames_cross_with_header_and_newest_wins() {
+        let prefix = format!("hrc_test_frames_{}", std::process::id());
+        let ipc = Ipc::new("frames_test", &prefix).unwrap();
+        let mut tx = FramePub::new(&ipc).unwrap();
+        let rx = FrameSub::new(&ipc).unwrap();
+        let (w, h) = (64u32, 48u32);
+        let mut px = vec![0u8; (w * h) as usize];
+        for k in 0..3u8 {
+            px.iter_mut()
+                .enumerate()
+                .for_each(|(i, p)| *p = (i as u8).wrapping_add(k));
+            let mut hd = FrameHeader {
+                width: w,
+                height: h,
+                ..Default::default()
+            };
+            hd.header.stamp(Stage::Capture, 1000 + k as u64);
+            assert_eq!(tx.send(hd, &px).unwrap(), k as u64);
+        }
+        let (mut got, mut skipped) = (Vec::new(), 0);
+        let hd = rx.latest(&mut got, &mut skipped).unwrap().unwrap();
+        // The subscriber keeps FRAME_BUFFER frames: frame 0 fell out, frame 1 was skipped.
+        assert_eq!((hd.header.seq, skipped), (2, 1));
+        assert_eq!(hd.header.at(Stage::Capture), Some(1002));
+        assert_eq!(got, px);
+        assert!(rx.latest(&mut got, &mut skipped).unwrap().is_none());
+        // Wrong sizes are refused before anything is sent.
+        let bad = FrameHeader {
+            width: w,
+            height: h + 1,
+            ..Default::default()
+        };
+        assert!(tx.send(bad, &px).is_err());
+        let huge = FrameHeader {
+            width: 2000,
+            height: 2000,
+            ..Default::default()
+        };
+        assert!(tx.send(huge, &vec![0; 4_000_000]).is_err());
+        assert!(rx.latest(&mut got, &mut skipped).unwrap().is_none());
+    }
+}
