@@ -141,6 +141,12 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Camera-path tools: render a scenario's camera frames to a directory, or run the AprilTag
+    /// detector and pose solver over a directory of frames.
+    Camera {
+        #[command(subcommand)]
+        what: CameraCmd,
+    },
     /// Run every scenario of a folder for each controller and xi, and print the aggregated table.
     Eval {
         /// Folder of scenario files.
@@ -205,6 +211,37 @@ use launch::nodes::DEFAULT_SCENARIO;
 
 /// The pipeline's processes, each started as `hrc node <name>` (by `hrc up`, a shell script or
 /// a systemd unit).
+#[derive(Subcommand)]
+enum CameraCmd {
+    /// Render the frames the scenario's camera sees (rendered camera, `[vision]` settings) into
+    /// a new directory: PNG frames, timestamps.csv, and truth.csv (the marker's true
+    /// camera-frame position).
+    Render {
+        /// Scenario file (the built-in hand-above-EE scenario without it).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Seconds of camera time from t = 0.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// New directory to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Detect the marker in every frame of a directory; prints one CSV row per frame, then a
+    /// JSON summary (counters, and the position error when a truth.csv is beside the frames)
+    /// on standard error.
+    Detect {
+        /// Directory of PNG/PGM frames.
+        dir: PathBuf,
+        /// Perception process config whose [camera] table holds the calibration and marker.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Scenario whose [vision] table gives the defaults.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+}
+
 /// `hrc sim --camera`.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum CameraArg {
@@ -508,6 +545,55 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 println!("{}", serde_json::to_string_pretty(&run.metrics)?);
                 println!("passed: {}", run.passed);
+            }
+            Ok(())
+        }
+        Command::Camera { what } => {
+            let load = |p: &Option<PathBuf>| -> Result<(Scenario, PathBuf)> {
+                Ok(match p {
+                    Some(p) => (
+                        Scenario::load(p)?,
+                        p.parent().map(PathBuf::from).unwrap_or_default(),
+                    ),
+                    None => (
+                        Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")?,
+                        PathBuf::from("."),
+                    ),
+                })
+            };
+            match what {
+                CameraCmd::Render {
+                    scenario,
+                    seconds,
+                    out,
+                } => {
+                    let (sc, dir) = load(&scenario)?;
+                    let n = launch::camera_cli::render(&sc, &dir, &out, seconds)?;
+                    tracing::info!(frames = n, "frames written to {}", out.display());
+                }
+                CameraCmd::Detect {
+                    dir,
+                    config,
+                    scenario,
+                } => {
+                    let (sc, _) = load(&scenario)?;
+                    let cam = match &config {
+                        Some(p) => {
+                            let text = std::fs::read_to_string(p)
+                                .with_context(|| format!("reading {}", p.display()))?;
+                            let c: launch::nodes::perception::PerceptionNodeConfig =
+                                toml::from_str(&text)
+                                    .with_context(|| format!("in {}", p.display()))?;
+                            c.camera
+                        }
+                        None => Default::default(),
+                    };
+                    let stdout = std::io::stdout();
+                    let mut rows = std::io::BufWriter::new(stdout.lock());
+                    let r = launch::camera_cli::detect(&dir, &cam, &sc.vision, &mut rows)?;
+                    rows.flush()?;
+                    eprintln!("{}", serde_json::to_string_pretty(&r)?);
+                }
             }
             Ok(())
         }

@@ -175,6 +175,11 @@ impl DirectorySource {
     pub fn is_empty(&self) -> bool {
         self.files.is_empty()
     }
+
+    /// The file the last call to `next_frame` read (or failed to decode).
+    pub fn last_path(&self) -> Option<&Path> {
+        self.next.checked_sub(1).map(|i| self.files[i].0.as_path())
+    }
 }
 
 fn decode_png(bytes: &[u8], frame: &mut Frame) -> Result<(), String> {
