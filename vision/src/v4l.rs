@@ -120,35 +120,47 @@ impl V4lSource {
     }
 }
 
+/// Copy the luma of a `height`-row buffer with `bpl` bytes per line into `dst` (`width ×
+/// height`): every byte of a GREY row, every other byte (Y of Y U Y V) of a YUYV row.
+fn copy_luma(
+    buf: &[u8],
+    bpl: usize,
+    (w, h): (usize, usize),
+    yuyv: bool,
+    dst: &mut [u8],
+) -> Result<(), String> {
+    let row_bytes = if yuyv { 2 * w } else { w };
+    if bpl < row_bytes || buf.len() < bpl * (h - 1) + row_bytes || dst.len() != w * h {
+        return Err(format!(
+            "short or corrupt buffer ({} bytes for {w}x{h}, {bpl} per line)",
+            buf.len()
+        ));
+    }
+    for y in 0..h {
+        let row = &buf[y * bpl..y * bpl + row_bytes];
+        let out = &mut dst[y * w..(y + 1) * w];
+        if yuyv {
+            for (d, pair) in out.iter_mut().zip(row.chunks_exact(2)) {
+                *d = pair[0];
+            }
+        } else {
+            out.copy_from_slice(row);
+        }
+    }
+    Ok(())
+}
+
 impl FrameSource for V4lSource {
     fn next_frame(&mut self, frame: &mut Frame) -> Result<bool, FrameError> {
-        let (w, h, bpl, yuyv) = (
-            self.width as usize,
-            self.height as usize,
-            self.bytes_per_line as usize,
-            self.yuyv,
-        );
+        let (w, h) = (self.width as usize, self.height as usize);
+        let (bpl, yuyv) = (self.bytes_per_line as usize, self.yuyv);
         frame.resize(self.width, self.height);
         let data = &mut frame.data;
         let res = self.stream.dequeue(|buf| {
-            if buf.is_error() || buf.len() < bpl * h {
-                return Ok(Err(format!(
-                    "short or corrupt buffer ({} bytes)",
-                    buf.len()
-                )));
+            if buf.is_error() {
+                return Ok(Err("the driver flagged the buffer as corrupt".to_string()));
             }
-            for y in 0..h {
-                let row = &buf[y * bpl..];
-                let dst = &mut data[y * w..(y + 1) * w];
-                if yuyv {
-                    for (x, d) in dst.iter_mut().enumerate() {
-                        *d = row[2 * x];
-                    }
-                } else {
-                    dst.copy_from_slice(&row[..w]);
-                }
-            }
-            Ok(Ok(()))
+            Ok(copy_luma(&buf, bpl, (w, h), yuyv, data))
         });
         let now = (self.clock)();
         match res {
@@ -167,5 +179,43 @@ impl FrameSource for V4lSource {
                 Ok(true)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn luma_from_yuyv_and_padded_grey_rows() {
+        // 2×2 YUYV, 6 bytes per line (2 of padding).
+        let yuyv = [10, 128, 20, 128, 0, 0, 30, 128, 40, 128, 0, 0];
+        let mut dst = [0u8; 4];
+        copy_luma(&yuyv, 6, (2, 2), true, &mut dst).unwrap();
+        assert_eq!(dst, [10, 20, 30, 40]);
+        let grey = [1, 2, 9, 3, 4, 9];
+        copy_luma(&grey, 3, (2, 2), false, &mut dst).unwrap();
+        assert_eq!(dst, [1, 2, 3, 4]);
+        assert!(copy_luma(&grey[..4], 3, (2, 2), false, &mut dst).is_err());
+        assert!(copy_luma(&grey, 1, (2, 2), false, &mut dst).is_err());
+    }
+
+    #[test]
+    fn a_missing_device_is_named() {
+        let cfg = V4lConfig {
+            device: "/dev/hrc-no-such-camera".into(),
+            ..V4lConfig::default()
+        };
+        let e = V4lSource::open(&cfg, 640, 480, || 0).err().unwrap();
+        assert!(matches!(e, FrameError::Io { .. }));
+        assert!(e.to_string().contains("/dev/hrc-no-such-camera"), "{e}");
+        let bad = V4lConfig {
+            fps: 0,
+            ..V4lConfig::default()
+        };
+        assert!(matches!(
+            V4lSource::open(&bad, 640, 480, || 0),
+            Err(FrameError::Config(_))
+        ));
     }
 }
