@@ -115,6 +115,22 @@ mod tests {
         let p: perception::PerceptionNodeConfig =
             parse(include_str!("../../config/perception.toml")).unwrap();
         assert_eq!(p.period_s, 0.01);
+        assert_eq!(p.input, camera_input::Input::Scenario);
+        // The commented [camera] example is valid once uncommented.
+        let text = include_str!("../../config/perception.toml");
+        let block: String = text
+            .lines()
+            .skip_while(|l| !l.starts_with("# [camera]"))
+            .take_while(|l| l.starts_with('#'))
+            .map(|l| format!("{}\n", &l[2..]))
+            .collect();
+        let c: perception::PerceptionNodeConfig = parse(&block).unwrap();
+        assert_eq!(c.camera.intrinsics.unwrap().fx, 615.0);
+        assert_eq!(c.camera.detector.unwrap().decimate, 1.5);
+        assert_eq!(
+            c.camera.device.unwrap(),
+            std::path::Path::new("/dev/video0")
+        );
         let q: planner::PlannerNodeConfig =
             parse(include_str!("../../config/planner.toml")).unwrap();
         assert_eq!(q.stale_after_s, 0.1);
