@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use sim_robot::imaging::RenderedScene;
 use sim_robot::scenario::Scenario;
 use vision::source::write_png;
-use vision::{DirectorySource, FrameSource, TagDetector};
+use vision::{DirectorySource, FrameSource};
 
 use crate::nodes::camera_input::CameraInputConfig;
 
@@ -103,12 +103,7 @@ pub fn detect(
     vision_defaults: &sim_robot::imaging::VisionConfig,
     rows: &mut impl std::io::Write,
 ) -> Result<DetectReport> {
-    let intrinsics = cam.intrinsics.unwrap_or(vision_defaults.intrinsics);
-    let det_cfg = cam
-        .detector
-        .clone()
-        .unwrap_or_else(|| vision_defaults.detector.clone());
-    let mut det = TagDetector::new(det_cfg, intrinsics).map_err(anyhow::Error::msg)?;
+    let mut det = cam.detector(vision_defaults)?;
     let mut src = DirectorySource::open(dir, cam.fps.unwrap_or(30.0))?;
     let truth = read_truth(dir)?;
     writeln!(rows, "file,capture_ns,result,x,y,z,rms_px,decision_margin")?;

@@ -207,8 +207,6 @@ enum Command {
     },
 }
 
-use launch::nodes::DEFAULT_SCENARIO;
-
 /// The pipeline's processes, each started as `hrc node <name>` (by `hrc up`, a shell script or
 /// a systemd unit).
 #[derive(Subcommand)]
@@ -494,16 +492,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
             out,
         } => {
-            let (mut sc, dir) = match &scenario {
-                Some(p) => (
-                    Scenario::load(p)?,
-                    p.parent().map(PathBuf::from).unwrap_or_default(),
-                ),
-                None => (
-                    Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")?,
-                    PathBuf::from("."),
-                ),
-            };
+            let (mut sc, dir) = launch::nodes::load_scenario(scenario.as_deref())?;
             if let Some(x) = xi
                 && !(0.0..=1.0).contains(&x)
             {
@@ -549,18 +538,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Camera { what } => {
-            let load = |p: &Option<PathBuf>| -> Result<(Scenario, PathBuf)> {
-                Ok(match p {
-                    Some(p) => (
-                        Scenario::load(p)?,
-                        p.parent().map(PathBuf::from).unwrap_or_default(),
-                    ),
-                    None => (
-                        Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")?,
-                        PathBuf::from("."),
-                    ),
-                })
-            };
+            let load = |p: &Option<PathBuf>| launch::nodes::load_scenario(p.as_deref());
             match what {
                 CameraCmd::Render {
                     scenario,

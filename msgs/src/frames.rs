@@ -11,7 +11,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::Header;
-use crate::ipc::{Ipc, IpcError, MAX_PUBLISHERS, MAX_SUBSCRIBERS, Svc};
+use crate::ipc::{Ipc, IpcError, MAX_PUBLISHERS, MAX_SUBSCRIBERS, Svc, err};
 
 /// Topic name under the prefix.
 pub const FRAMES: &str = "camera/frames";
@@ -33,19 +33,16 @@ pub struct FrameHeader {
     pub height: u32,
 }
 
-fn err(what: String, e: &dyn core::fmt::Debug) -> IpcError {
-    IpcError {
-        what,
-        detail: format!("{e:?}"),
-    }
-}
-
 type Factory =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], FrameHeader>;
 
+fn service_name(ipc: &Ipc) -> String {
+    format!("{}/{FRAMES}", ipc.prefix())
+}
+
 fn service(ipc: &Ipc) -> Result<Factory, IpcError> {
-    let name = format!("{}/{FRAMES}", ipc.prefix());
-    let sn = ServiceName::new(&name).map_err(|e| err(format!("service name {name}"), &e))?;
+    let name = service_name(ipc);
+    let sn = ServiceName::new(&name).map_err(|e| err(format!("service name {name}"))(&e))?;
     ipc.node()
         .service_builder(&sn)
         .publish_subscribe::<[u8]>()
@@ -56,20 +53,7 @@ fn service(ipc: &Ipc) -> Result<Factory, IpcError> {
         .max_subscribers(MAX_SUBSCRIBERS)
         .max_nodes(MAX_PUBLISHERS + MAX_SUBSCRIBERS + 2)
         .open_or_create()
-        .map_err(|e| err(format!("service {name}"), &e))
-}
-
-fn event(ipc: &Ipc) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
-    let name = format!("{}/{FRAMES}/event", ipc.prefix());
-    let sn = ServiceName::new(&name).map_err(|e| err(format!("service name {name}"), &e))?;
-    ipc.node()
-        .service_builder(&sn)
-        .event()
-        .max_notifiers(MAX_PUBLISHERS)
-        .max_listeners(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_PUBLISHERS + MAX_SUBSCRIBERS + 2)
-        .open_or_create()
-        .map_err(|e| err(format!("event {name}"), &e))
+        .map_err(|e| err(format!("service {name}"))(&e))
 }
 
 /// Publishes frames.
@@ -88,11 +72,12 @@ impl FramePub {
             .initial_max_slice_len(MAX_FRAME_BYTES)
             .max_loaned_samples(1)
             .create()
-            .map_err(|e| err("frame publisher".into(), &e))?;
-        let notifier = event(ipc)?
+            .map_err(|e| err("frame publisher")(&e))?;
+        let notifier = ipc
+            .event_service(&service_name(ipc))?
             .notifier_builder()
             .create()
-            .map_err(|e| err("frame notifier".into(), &e))?;
+            .map_err(|e| err("frame notifier")(&e))?;
         Ok(Self {
             publisher,
             notifier,
@@ -120,15 +105,15 @@ impl FramePub {
         let mut sample = self
             .publisher
             .loan_slice_uninit(n)
-            .map_err(|e| err("frame loan".into(), &e))?;
+            .map_err(|e| err("frame loan")(&e))?;
         *sample.user_header_mut() = header;
         sample
             .write_from_slice(pixels)
             .send()
-            .map_err(|e| err("frame send".into(), &e))?;
+            .map_err(|e| err("frame send")(&e))?;
         self.notifier
             .notify()
-            .map_err(|e| err("frame notify".into(), &e))?;
+            .map_err(|e| err("frame notify")(&e))?;
         self.seq += 1;
         Ok(seq)
     }
@@ -148,11 +133,12 @@ impl FrameSub {
             .subscriber_builder()
             .buffer_size(FRAME_BUFFER)
             .create()
-            .map_err(|e| err("frame subscriber".into(), &e))?;
-        let listener = event(ipc)?
+            .map_err(|e| err("frame subscriber")(&e))?;
+        let listener = ipc
+            .event_service(&service_name(ipc))?
             .listener_builder()
             .create()
-            .map_err(|e| err("frame listener".into(), &e))?;
+            .map_err(|e| err("frame listener")(&e))?;
         Ok(Self {
             subscriber,
             listener,
@@ -170,7 +156,7 @@ impl FrameSub {
         while let Some(s) = self
             .subscriber
             .receive()
-            .map_err(|e| err("frame receive".into(), &e))?
+            .map_err(|e| err("frame receive")(&e))?
         {
             if last.is_some() {
                 *skipped += 1;

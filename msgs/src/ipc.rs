@@ -35,7 +35,7 @@ pub struct IpcError {
     pub detail: String,
 }
 
-fn err(what: impl Into<String>) -> impl FnOnce(&dyn Debug) -> IpcError {
+pub(crate) fn err(what: impl Into<String>) -> impl FnOnce(&dyn Debug) -> IpcError {
     let what = what.into();
     move |e| IpcError {
         what,
@@ -158,7 +158,15 @@ impl Ipc {
         &self,
         topic: Topic<T>,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
-        let name = format!("{}/event", topic.service(&self.prefix));
+        self.event_service(&topic.service(&self.prefix))
+    }
+
+    /// The wake-up event of the data service `service` (`<service>/event`).
+    pub(crate) fn event_service(
+        &self,
+        service: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        let name = format!("{service}/event");
         let sn = ServiceName::new(&name).map_err(|e| err(format!("service name {name}"))(&e))?;
         self.node
             .service_builder(&sn)

@@ -268,16 +268,7 @@ impl SimCamera {
             // The image decides: out of view, too small or too tilted is simply not detected.
             let p_cam = iso.inverse_transform_point(&p_base.into()).coords;
             match r.measure(t, &p_cam) {
-                Some(p) => {
-                    self.counters.observed += 1;
-                    self.queue.push_back(Delivered {
-                        obs: MarkerObservation {
-                            capture_time: t,
-                            position_cam: p,
-                        },
-                        delivery_time: t + self.cfg.latency_s,
-                    });
-                }
+                Some(p) => self.deliver(t, p),
                 None => self.counters.undetected += 1,
             }
             return;
@@ -292,11 +283,16 @@ impl SimCamera {
             p += dir.normalize() * size;
             self.counters.large_errors += 1;
         }
+        self.deliver(t, p);
+    }
+
+    /// Queue the observation of the frame exposed at `t`, due `latency_s` later.
+    fn deliver(&mut self, t: f64, position_cam: Vector3<f64>) {
         self.counters.observed += 1;
         self.queue.push_back(Delivered {
             obs: MarkerObservation {
                 capture_time: t,
-                position_cam: p,
+                position_cam,
             },
             delivery_time: t + self.cfg.latency_s,
         });

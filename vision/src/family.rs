@@ -30,12 +30,19 @@ pub struct FamilyLayout {
     pub codes: &'static [u64],
 }
 
+/// Every family we know.
+pub static ALL: [&FamilyLayout; 3] = [&TAG36H11, &TAG25H9, &TAG16H5];
+
 impl FamilyLayout {
-    /// The families we know by name.
+    /// A family by name.
     pub fn by_name(name: &str) -> Option<&'static FamilyLayout> {
-        [&TAG36H11, &TAG25H9, &TAG16H5]
-            .into_iter()
-            .find(|f| f.name == name)
+        ALL.into_iter().find(|f| f.name == name)
+    }
+
+    /// A family by its bits and minimum Hamming distance (what a detection carries).
+    pub fn by_bits(nbits: u32, hamming: u32) -> Option<&'static FamilyLayout> {
+        ALL.into_iter()
+            .find(|f| (f.nbits, f.hamming) == (nbits, hamming))
     }
 
     /// The tag image of code `id`: `total_width`² cells, row-major, 0 black and 255 white.
@@ -94,7 +101,7 @@ mod tests {
 
     #[test]
     fn every_family_is_consistent() {
-        for f in [&TAG36H11, &TAG25H9, &TAG16H5] {
+        for f in ALL {
             assert_eq!(f.bit_x.len(), f.nbits as usize);
             assert_eq!(f.bit_y.len(), f.nbits as usize);
             assert_eq!(f.total_width, f.width_at_border + 2);
@@ -102,6 +109,10 @@ mod tests {
             let c = f.cells(f.codes.len() as u32 - 1).unwrap();
             assert_eq!(c.len(), (f.total_width * f.total_width) as usize);
             assert_eq!(FamilyLayout::by_name(f.name).unwrap().name, f.name);
+            assert_eq!(
+                FamilyLayout::by_bits(f.nbits, f.hamming).unwrap().name,
+                f.name
+            );
         }
         assert_eq!(TAG36H11.codes.len(), 587);
         assert!(FamilyLayout::by_name("tag99h1").is_none());

@@ -49,6 +49,21 @@ pub struct CameraInputConfig {
     pub latency_s: Option<f64>,
 }
 
+impl CameraInputConfig {
+    /// The detector this config asks for; the scenario's `vision` settings fill what it leaves
+    /// out.
+    pub fn detector(&self, vision: &sim_robot::imaging::VisionConfig) -> Result<TagDetector> {
+        let intrinsics = self.intrinsics.unwrap_or(vision.intrinsics);
+        let det = self
+            .detector
+            .clone()
+            .unwrap_or_else(|| vision.detector.clone());
+        TagDetector::new(det, intrinsics)
+            .map_err(anyhow::Error::msg)
+            .context("camera")
+    }
+}
+
 /// Detection statistics of the process.
 #[derive(Debug)]
 pub struct Stats {

@@ -39,32 +39,61 @@ pub struct Common {
     pub config: Option<PathBuf>,
 }
 
+/// A scenario file (the built-in default scenario without one) and the folder its relative
+/// paths resolve against.
+pub fn load_scenario(path: Option<&Path>) -> Result<(Scenario, PathBuf)> {
+    match path {
+        Some(p) => Ok((
+            Scenario::load(p).map_err(anyhow::Error::msg)?,
+            p.parent().map(Path::to_path_buf).unwrap_or_default(),
+        )),
+        None => Ok((
+            Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")
+                .map_err(anyhow::Error::msg)?,
+            PathBuf::from("."),
+        )),
+    }
+}
+
+/// A TOML config file parsed (defaults without one); errors name the file and the field.
+pub fn load_config<T: DeserializeOwned + Default>(path: Option<&Path>) -> Result<T> {
+    match path {
+        None => Ok(T::default()),
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str(&text).with_context(|| format!("in {}", p.display()))
+        }
+    }
+}
+
+/// Sleep until `deadline_ns` (CLOCK_MONOTONIC) in waits of at most 5 ms; false when a
+/// termination signal or `stop` ends the wait first.
+pub fn sleep_until(ipc: &msgs::ipc::Ipc, deadline_ns: u64, stop: impl Fn() -> bool) -> bool {
+    loop {
+        if stop() {
+            return false;
+        }
+        let now = msgs::clock::now_ns();
+        if now >= deadline_ns {
+            return true;
+        }
+        let d = std::time::Duration::from_nanos((deadline_ns - now).min(5_000_000));
+        if !ipc.wait(d) {
+            return false;
+        }
+    }
+}
+
 impl Common {
     /// The scenario and the folder its relative paths resolve against.
     pub fn scenario(&self) -> Result<(Scenario, PathBuf)> {
-        match &self.scenario {
-            Some(p) => Ok((
-                Scenario::load(p).map_err(anyhow::Error::msg)?,
-                p.parent().map(Path::to_path_buf).unwrap_or_default(),
-            )),
-            None => Ok((
-                Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")
-                    .map_err(anyhow::Error::msg)?,
-                PathBuf::from("."),
-            )),
-        }
+        load_scenario(self.scenario.as_deref())
     }
 
     /// The config file parsed (defaults without one).
     pub fn config<T: DeserializeOwned + Default>(&self) -> Result<T> {
-        match &self.config {
-            None => Ok(T::default()),
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading {}", p.display()))?;
-                toml::from_str(&text).with_context(|| format!("in {}", p.display()))
-            }
-        }
+        load_config(self.config.as_deref())
     }
 }
 

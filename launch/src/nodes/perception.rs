@@ -150,10 +150,7 @@ pub fn run(common: &Common) -> Result<()> {
                 if woke {
                     frames.clear_events();
                 }
-                let mut px = std::mem::take(&mut det.frame.data);
-                let got = frames.latest(&mut px, &mut det.stats.skipped);
-                det.frame.data = px;
-                if let Some(fh) = got? {
+                if let Some(fh) = frames.latest(&mut det.frame.data, &mut det.stats.skipped)? {
                     let rx = now_ns();
                     det.frame.width = fh.width;
                     det.frame.height = fh.height;
@@ -191,10 +188,8 @@ pub fn run(common: &Common) -> Result<()> {
                     // Recorded frames keep their spacing; their stamps are another clock's.
                     let f0 = *first.get_or_insert(det.frame.capture_ns);
                     let due = start + det.frame.capture_ns.saturating_sub(f0);
-                    while now_ns() < due {
-                        if !ipc.wait(Duration::from_nanos((due - now_ns()).min(5_000_000))) {
-                            break;
-                        }
+                    if !super::sleep_until(&ipc, due, || false) {
+                        break;
                     }
                     h.stamp(Stage::Capture, now_ns());
                 } else {

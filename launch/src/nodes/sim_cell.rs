@@ -156,10 +156,8 @@ pub fn run(common: &Common) -> Result<()> {
         }
         let Some(start) = t0 else { return Ok(true) };
         let t = ns_to_s(now.saturating_sub(start));
-        while let Some(d) = (!rendered)
-            .then(|| camera.poll(t, |tc| hand.at(tc)))
-            .flatten()
-        {
+        // The marker camera runs here; the rendered one publishes frames from its thread.
+        while !rendered && let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
             let mut h = Header::new(0);
             h.stamp(
                 Stage::Capture,

@@ -27,23 +27,6 @@ pub struct Clock {
     pub stop: AtomicBool,
 }
 
-/// Sleep until `deadline_ns`; false when the process is told to stop.
-fn sleep_until(ipc: &Ipc, clock: &Clock, deadline_ns: u64) -> bool {
-    loop {
-        if clock.stop.load(Ordering::Relaxed) {
-            return false;
-        }
-        let now = now_ns();
-        if now >= deadline_ns {
-            return true;
-        }
-        let d = Duration::from_nanos((deadline_ns - now).min(5_000_000));
-        if !ipc.wait(d) {
-            return false;
-        }
-    }
-}
-
 /// Start the camera thread.
 pub fn spawn(
     prefix: String,
@@ -74,11 +57,12 @@ pub fn spawn(
                     return Ok(0);
                 }
             };
+            let stopped = || clock.stop.load(Ordering::Relaxed);
             let mut sent = 0u64;
             for k in 0u64.. {
                 let t = k as f64 / cfg.fps;
                 let capture = start + s_to_ns(t);
-                if !sleep_until(&ipc, &clock, capture) {
+                if !super::sleep_until(&ipc, capture, stopped) {
                     break;
                 }
                 let pose = hand.at(t).and_then(|p| {
@@ -92,7 +76,7 @@ pub fn spawn(
                     ..Default::default()
                 };
                 hd.header.stamp(Stage::Capture, capture);
-                if !sleep_until(&ipc, &clock, capture + s_to_ns(cfg.latency_s)) {
+                if !super::sleep_until(&ipc, capture + s_to_ns(cfg.latency_s), stopped) {
                     break;
                 }
                 hd.header.stamp(Stage::CameraOut, now_ns());
