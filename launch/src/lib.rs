@@ -4,6 +4,7 @@
 pub mod atomic_file;
 pub mod baselines;
 pub mod camera_cli;
+pub mod cpu;
 pub mod eval;
 pub mod metrics;
 pub mod nodes;

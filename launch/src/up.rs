@@ -143,6 +143,10 @@ impl LaunchFile {
     }
 }
 
+/// Above this steal share (percent) a run's timing figures say more about the hypervisor than
+/// about the pipeline; the supervisor says so.
+pub const STEAL_WARN_PCT: f64 = 5.0;
+
 /// Options of a run.
 #[derive(Debug, Clone)]
 pub struct UpOptions {
@@ -173,6 +177,8 @@ pub struct Summary {
     pub ended: String,
     /// The recording.
     pub recording: Option<PathBuf>,
+    /// The machine's CPU time over the run (steal: the hypervisor's share), where readable.
+    pub cpu: Option<crate::cpu::CpuShare>,
 }
 
 struct Running {
@@ -319,6 +325,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
     };
     write_pids(&procs)?;
     let start = Instant::now();
+    let cpu_start = crate::cpu::CpuTimes::now();
     let ended: String;
     let mut failed = false;
     'supervise: loop {
@@ -386,6 +393,19 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         }
     }
     tracing::info!(ended, "shutting down");
+    let cpu = cpu_start
+        .zip(crate::cpu::CpuTimes::now())
+        .and_then(|(a, b)| b.share_since(&a));
+    match cpu {
+        Some(c) if c.steal_pct > STEAL_WARN_PCT => tracing::warn!(
+            busy_pct = c.busy_pct,
+            steal_pct = c.steal_pct,
+            "the hypervisor took over {STEAL_WARN_PCT} % of the CPU time: this run's latency \
+             tails are the machine's"
+        ),
+        Some(c) => tracing::info!(busy_pct = c.busy_pct, steal_pct = c.steal_pct, "machine"),
+        None => {}
+    }
     let order = ["planner", "perception", "sim_robot", "robot_bridge"];
     for name in order {
         for p in procs.iter_mut().filter(|p| p.spec.name == name) {
@@ -404,7 +424,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
     // The summary is computed from the recording; without one there is none.
     let summary = if file.record {
         let rec = Recording::load(&mcap)?;
-        let s = summarise(
+        let mut s = summarise(
             &rec,
             &sc,
             hand_left,
@@ -412,6 +432,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
             ended.clone(),
             Some(mcap.clone()),
         )?;
+        s.cpu = cpu;
         std::fs::write(
             opts.out_dir.join("summary.json"),
             serde_json::to_string_pretty(&s)?,
@@ -487,5 +508,6 @@ pub fn summarise(
             .collect(),
         ended,
         recording,
+        cpu: None,
     })
 }

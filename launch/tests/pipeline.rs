@@ -117,6 +117,14 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
     assert_eq!(m["limit_violations"], 0, "{s:#}");
     assert_eq!(s["sequence_gaps"], 0, "{s:#}");
     assert_eq!(s["passed"], true, "{s:#}");
+    // The machine's CPU shares over the run travel with the figures.
+    let cpu = &s["cpu"];
+    let shares: f64 = ["busy_pct", "idle_pct", "iowait_pct", "steal_pct"]
+        .iter()
+        .map(|k| cpu[*k].as_f64().unwrap_or_else(|| panic!("cpu.{k}: {s:#}")))
+        .sum();
+    assert!((shares - 100.0).abs() < 1e-6, "{cpu}");
+    assert!(cpu["busy_pct"].as_f64().unwrap() > 0.0, "{cpu}");
     let file = out.join("run.mcap");
     let rec = Recording::load(&file).unwrap();
     for t in msgs::topics::ALL {
