@@ -445,3 +445,57 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
     );
     assert!(med < 0.015, "median track error {med}");
 }
+
+#[test]
+fn the_soak_script_reports_the_run_beside_the_machine_floor() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("soak");
+    let script = root().join("launch/soak.sh");
+    let o = Command::new("bash")
+        .arg(&script)
+        .arg("4")
+        .arg(root().join("launch/launch/default.toml"))
+        .args(["0", "--prefix", &prefix("soak")])
+        .env("HRC", env!("CARGO_BIN_EXE_hrc"))
+        .env("OUT", &out)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{text}\n{err}");
+    // The run's own profile, from its recording: 4 s of 1 kHz cycles.
+    assert!(number_after(&text, "deadline): n ") > 2000, "{text}");
+    assert!(text.contains("\"steal_pct\""), "{text}");
+    assert!(out.join("run.mcap").is_file() && out.join("summary.json").is_file());
+    let have_cyclictest = Command::new("cyclictest").arg("--help").output().is_ok();
+    if have_cyclictest || std::env::var_os("HRC_REQUIRE_CYCLICTEST").is_some() {
+        // The floor over the same window: about one wake-up per millisecond of the run.
+        let n = number_after(&text, "machine floor (cyclictest, 1 ms deadlines): n ");
+        assert!((2000..=4100).contains(&n), "{text}");
+    } else {
+        assert!(err.contains("cyclictest not found"), "{err}");
+    }
+    // Bad arguments are refused before anything starts.
+    let default = root().join("launch/launch/default.toml");
+    let missing = root().join("launch/launch/no_such.toml");
+    for args in [
+        ["2.5".as_ref(), default.as_os_str()],
+        ["4".as_ref(), missing.as_os_str()],
+    ] {
+        let o = Command::new("bash")
+            .arg(&script)
+            .args(args)
+            .env("HRC", env!("CARGO_BIN_EXE_hrc"))
+            .env("OUT", out.join("refused"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("SECONDS") || err.contains("LAUNCH.toml"),
+            "{err}"
+        );
+        assert!(!out.join("refused").exists());
+    }
+}
