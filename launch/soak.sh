@@ -66,12 +66,12 @@ if [ -n "$floor" ]; then
         /Histogram Overflows/ { ovf = $NF + 0 }
         END {
             if (tot == 0) { print "cyclictest: no samples"; exit 1 }
-            c = 0
+            c = 0; p50 = p99 = p999 = -1
             for (i = 0; i <= 25000; i++) {
                 c += n[i]
-                if (!p50 && c >= 0.5 * tot) p50 = i
-                if (!p99 && c >= 0.99 * tot) p99 = i
-                if (!p999 && c >= 0.999 * tot) p999 = i
+                if (p50 < 0 && c >= 0.5 * tot) p50 = i
+                if (p99 < 0 && c >= 0.99 * tot) p99 = i
+                if (p999 < 0 && c >= 0.999 * tot) p999 = i
             }
             printf "machine floor (cyclictest, 1 ms deadlines): n %d p50 %d µs, p99 %d µs, ", tot + ovf, p50, p99
             printf "p99.9 %d µs, max %d µs; woke > 1 ms late: %d\n", p999, max, late + ovf

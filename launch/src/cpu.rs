@@ -8,7 +8,7 @@
 use serde::Serialize;
 
 /// Cumulative CPU time over all CPUs, in clock ticks (`/proc/stat`, see proc(5)).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CpuTimes {
     pub user: u64,
     pub nice: u64,

@@ -479,9 +479,9 @@ fn the_soak_script_reports_the_run_beside_the_machine_floor() {
     // Bad arguments are refused before anything starts.
     let default = root().join("launch/launch/default.toml");
     let missing = root().join("launch/launch/no_such.toml");
-    for args in [
-        ["2.5".as_ref(), default.as_os_str()],
-        ["4".as_ref(), missing.as_os_str()],
+    for (args, field) in [
+        (["2.5".as_ref(), default.as_os_str()], "SECONDS"),
+        (["4".as_ref(), missing.as_os_str()], "LAUNCH.toml"),
     ] {
         let o = Command::new("bash")
             .arg(&script)
@@ -492,10 +492,7 @@ fn the_soak_script_reports_the_run_beside_the_machine_floor() {
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-        assert!(
-            err.contains("SECONDS") || err.contains("LAUNCH.toml"),
-            "{err}"
-        );
+        assert!(err.contains(field), "{args:?}: {err}");
         assert!(!out.join("refused").exists());
     }
 }
