@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use launch::sim::{SimOptions, run};
+use launch::harness::sim::{SimOptions, run};
 use sim_robot::camera::CameraSource;
 use sim_robot::scenario::Scenario;
 

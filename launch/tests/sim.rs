@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use launch::baselines::Controller;
-use launch::sim::{self, SimOptions};
+use launch::harness::sim::{self, SimOptions};
+use nodes::stages::controllers::Controller;
 use sim_robot::scenario::Scenario;
 
 fn suite_dir() -> PathBuf {

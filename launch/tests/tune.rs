@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use launch::tune::{self, Evaluated};
+use launch::harness::tune::{self, Evaluated};
 
 fn hrc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_hrc"))
@@ -71,7 +71,7 @@ fn ev(rho: f64, overhead: f64) -> Evaluated {
     );
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     // Build through the public fields.
-    let row: launch::eval::Row = serde_json::from_value(v["row"].clone()).unwrap();
+    let row: launch::harness::eval::Row = serde_json::from_value(v["row"].clone()).unwrap();
     Evaluated {
         point: Default::default(),
         row,

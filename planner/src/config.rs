@@ -163,10 +163,7 @@ impl PlannerConfig {
         if let Some(p) = &self.physical {
             p.validate()?;
         }
-        let xi = finite("xi", self.xi)?;
-        if !(0.0..=1.0).contains(&xi) {
-            return Err(bad("xi", format!("must be in [0, 1], got {xi}")));
-        }
+        crate::xi::check(self.xi)?;
         finite("gamma", self.gamma)?;
         positive("slope", self.slope)?;
         if finite("max_stiffness_scale", self.max_stiffness_scale)? < 1.0 {

@@ -8,6 +8,18 @@
 //!
 //! `xi = 0`: time scaling only; `xi = 1`: path deformation only; `xi = 0.5`: both.
 
+/// The one check of the knob's range: a finite number in `[0, 1]` (the error names `xi`).
+pub fn check(xi: f64) -> Result<f64, crate::PlannerError> {
+    if xi.is_finite() && (0.0..=1.0).contains(&xi) {
+        Ok(xi)
+    } else {
+        Err(crate::PlannerError::Config {
+            field: "xi".into(),
+            reason: format!("must be a finite number in [0, 1], got {xi}"),
+        })
+    }
+}
+
 /// Factor applied to `(m, b, k)` by eq. (10a); `None` means rigid (`xi = 0`).
 pub fn stiffness_scale(xi: f64, max_scale: f64) -> Option<f64> {
     if xi <= 0.0 {

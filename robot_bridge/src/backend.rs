@@ -1,9 +1,9 @@
 //! Robot backends behind one trait: read the measured state, write one cycle's command, report
-//! and recover from errors. The simulated Panda here; the real one in [`crate::franka`] behind
-//! the `franka` feature.
+//! and recover from errors. The real Panda is [`crate::franka`] (behind the `franka` feature);
+//! the simulated one lives with the simulator (`sim_robot::backend::SimBackend`), and the
+//! simulated cell's Panda over iceoryx2 with the bridge process (`nodes::bridge`).
 
 use nalgebra::Isometry3;
-use sim_robot::{PandaConfig, SimPanda};
 
 /// The measured state the bridge publishes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,59 +38,4 @@ pub trait Backend {
     fn write(&mut self, o_t_ee: &[f64; 16]) -> Result<Measured, BackendError>;
     /// Clear an error so that a new motion can start.
     fn recover(&mut self) -> Result<(), BackendError>;
-}
-
-/// The simulated Panda as a backend.
-#[derive(Debug, Clone)]
-pub struct SimBackend {
-    panda: SimPanda,
-}
-
-impl SimBackend {
-    /// A simulated Panda with the given controller settings.
-    pub fn new(cfg: PandaConfig) -> Self {
-        Self {
-            panda: SimPanda::new(cfg),
-        }
-    }
-
-    /// The simulated robot (for ground truth and tests).
-    pub fn panda(&self) -> &SimPanda {
-        &self.panda
-    }
-
-    fn measured(&self) -> Measured {
-        let s = self.panda.state();
-        let mut q = [0.0; 7];
-        q.copy_from_slice(s.q.as_slice());
-        Measured {
-            pose: s.o_t_ee,
-            q,
-            cycle: s.cycle,
-        }
-    }
-}
-
-impl Backend for SimBackend {
-    fn read(&mut self) -> Result<Measured, BackendError> {
-        match self.panda.state().last_error {
-            Some(e) => Err(BackendError::Robot(e.name())),
-            None => Ok(self.measured()),
-        }
-    }
-
-    fn write(&mut self, o_t_ee: &[f64; 16]) -> Result<Measured, BackendError> {
-        if o_t_ee.iter().any(|v| !v.is_finite()) {
-            return Err(BackendError::NonFinite);
-        }
-        self.panda
-            .step(Some((o_t_ee, None)))
-            .map_err(|e| BackendError::Robot(e.name()))?;
-        Ok(self.measured())
-    }
-
-    fn recover(&mut self) -> Result<(), BackendError> {
-        self.panda.recover();
-        Ok(())
-    }
 }

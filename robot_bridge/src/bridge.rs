@@ -3,8 +3,8 @@
 //! limit-respecting filter; a finite command out. Pure: time is passed in. Allocates nothing.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use panda::to_matrix;
 use serde::{Deserialize, Serialize};
-use sim_robot::to_matrix;
 
 use crate::limits::{Limits, Motion, SecondOrderFilter, Target};
 use crate::ruckig_filter::RuckigFilter;

@@ -13,7 +13,7 @@ pub mod limits;
 pub mod ruckig_filter;
 pub mod ssm;
 
-pub use backend::{Backend, BackendError, Measured, SimBackend};
+pub use backend::{Backend, BackendError, Measured};
 pub use bridge::{
     Bridge, BridgeConfig, BridgeCounters, BridgeOutput, FilterKind, Mode, ObstacleIn, SetpointIn,
 };

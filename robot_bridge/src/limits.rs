@@ -14,8 +14,8 @@
 //! integrated twice. Translation only: the orientation is held at the task's.
 
 use nalgebra::Vector3;
+use panda::TRANS_LIMITS;
 use serde::{Deserialize, Serialize};
-use sim_robot::panda::TRANS_LIMITS;
 
 /// Limits of the commanded translation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -5,7 +5,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Isometry3, Translation3, Vector3};
-use sim_robot::{PandaConfig, SimPanda, to_matrix};
+use panda::to_matrix;
+use sim_robot::{PandaConfig, SimPanda};
 
 fn bench(c: &mut Criterion) {
     let mut p = SimPanda::new(PandaConfig::default());

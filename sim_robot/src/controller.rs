@@ -15,13 +15,12 @@
 //! command (a lost packet) extrapolates the last commanded velocity; more than
 //! `max_missed_cycles` in a row raise `communication_constraints_violation`.
 
-use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
-
-use crate::errors::PandaError;
-use crate::kinematics::{IkSettings, Joints, flange_pose, solve_ik};
-use crate::panda::{
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use panda::kinematics::{IkSettings, Joints, flange_pose, solve_ik};
+use panda::{
     CYCLE_S, DDDQ_MAX, DDQ_MAX, DOF, DQ_MAX, Q_HOME, Q_MAX, Q_MIN, ROT_LIMITS, TRANS_LIMITS,
 };
+use panda::{PandaError, from_matrix};
 
 /// Settings of the simulated controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,6 +49,52 @@ impl Default for PandaConfig {
             q_initial: Q_HOME,
             ik: IkSettings::default(),
         }
+    }
+}
+
+/// A point the arm cannot reach with the ready pose's orientation.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("the point ({:.4}, {:.4}, {:.4}) m is out of the robot's reach", .0[0], .0[1], .0[2])]
+pub struct OutOfReach(pub [f64; 3]);
+
+impl PandaConfig {
+    /// A Panda resting with its flange at `p` and the ready pose's orientation (pointing down),
+    /// the joints found by inverse kinematics walked from the ready pose in 1 mm steps so that
+    /// the solution stays on the ready pose's branch.
+    pub fn resting_at(p: &Vector3<f64>) -> Result<Self, OutOfReach> {
+        let home = Joints::from_row_slice(&Q_HOME);
+        let ready = flange_pose(&home);
+        let target = Isometry3::from_parts(Translation3::from(*p), ready.rotation);
+        let mut q = home;
+        let steps = ((p - ready.translation.vector).norm() / 1e-3)
+            .ceil()
+            .max(1.0) as usize;
+        for k in 1..=steps {
+            let x = k as f64 / steps as f64;
+            let via = Isometry3::from_parts(
+                Translation3::from(ready.translation.vector.lerp(p, x)),
+                ready.rotation,
+            );
+            q = solve_ik(&via, &q, Some(0.0), &IkSettings::default()).q;
+        }
+        let sol = solve_ik(
+            &target,
+            &q,
+            Some(0.0),
+            &IkSettings {
+                max_iterations: 50,
+                ..IkSettings::default()
+            },
+        );
+        if sol.position_error > 1e-6 {
+            return Err(OutOfReach([p.x, p.y, p.z]));
+        }
+        let mut q_initial = [0.0; DOF];
+        q_initial.copy_from_slice(sol.q.as_slice());
+        Ok(Self {
+            q_initial,
+            ..Self::default()
+        })
     }
 }
 
@@ -94,37 +139,6 @@ pub struct SimPanda {
     ddq_prev: Joints,
     missed: u32,
     elbow: f64,
-}
-
-/// A 4×4 column-major homogeneous matrix (libfranka's layout) from a pose.
-pub fn to_matrix(pose: &Isometry3<f64>) -> [f64; 16] {
-    let m: Matrix4<f64> = pose.to_homogeneous();
-    let mut out = [0.0; 16];
-    out.copy_from_slice(m.as_slice());
-    out
-}
-
-/// A pose from a 4×4 column-major homogeneous matrix, refusing non-finite entries and frames
-/// that are not rigid (libfranka's checks).
-pub fn from_matrix(m: &[f64; 16]) -> Result<Isometry3<f64>, PandaError> {
-    if m.iter().any(|v| !v.is_finite()) {
-        return Err(PandaError::NonFiniteCommand);
-    }
-    let mat = Matrix4::from_column_slice(m);
-    let r: Matrix3<f64> = mat.fixed_view::<3, 3>(0, 0).into_owned();
-    let last_row_ok =
-        (mat[(3, 0)].abs() + mat[(3, 1)].abs() + mat[(3, 2)].abs() + (mat[(3, 3)] - 1.0).abs())
-            < 1e-9;
-    let ortho = (r.transpose() * r - Matrix3::identity()).amax() < 1e-6
-        && (r.determinant() - 1.0).abs() < 1e-6;
-    if !(last_row_ok && ortho) {
-        return Err(PandaError::InvalidFrame);
-    }
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    Ok(Isometry3::from_parts(
-        Translation3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)]),
-        rot,
-    ))
 }
 
 /// libfranka's `limitRate` on one group (translation or rotation): jerk clamped by norm, then

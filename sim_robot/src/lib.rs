@@ -4,15 +4,13 @@
 //! together. Every part is a pure object stepped with an injected time.
 #![forbid(unsafe_code)]
 
+pub mod backend;
 pub mod camera;
 pub mod controller;
-pub mod errors;
 pub mod imaging;
-pub mod kinematics;
 pub mod operator;
-pub mod panda;
 pub mod rng;
 pub mod scenario;
 
-pub use controller::{PandaConfig, PandaState, SimPanda, from_matrix, to_matrix};
-pub use errors::PandaError;
+pub use backend::SimBackend;
+pub use controller::{OutOfReach, PandaConfig, PandaState, SimPanda};

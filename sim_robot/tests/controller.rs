@@ -2,8 +2,8 @@
 //! limit, and a smooth, limit-respecting stream never triggers any.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use sim_robot::panda::Q_HOME;
-use sim_robot::{PandaConfig, PandaError, SimPanda, to_matrix};
+use panda::{PandaError, Q_HOME, to_matrix};
+use sim_robot::{PandaConfig, SimPanda};
 
 fn raw() -> SimPanda {
     SimPanda::new(PandaConfig {
@@ -207,18 +207,4 @@ fn an_error_holds_until_recovery() {
     p.recover();
     assert!(p.state().last_error.is_none());
     p.step(Some((&at(&p, Vector3::zeros()), None))).unwrap();
-}
-
-#[test]
-fn every_error_name_is_libfrankas() {
-    for e in PandaError::ALL {
-        if e == PandaError::NonFiniteCommand {
-            continue; // an exception in libfranka, not a robot error
-        }
-        assert!(
-            franka::ERROR_NAMES.contains(&e.name().as_str()),
-            "{} is not a libfranka error name",
-            e.name()
-        );
-    }
 }

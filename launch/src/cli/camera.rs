@@ -1,0 +1,70 @@
+//! `hrc camera render|detect`: recorded camera-frame directories ([`crate::ops::camera`]).
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use crate::ops::camera;
+
+/// Camera-path tools.
+#[derive(Debug, clap::Subcommand)]
+pub enum CameraCmd {
+    /// Render the frames the scenario's camera sees (rendered camera, `[vision]` settings) into
+    /// a new directory: PNG frames, timestamps.csv, and truth.csv (the marker's true
+    /// camera-frame position).
+    Render {
+        /// Scenario file (the built-in hand-above-EE scenario without it).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Seconds of camera time from t = 0.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// New directory to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Detect the marker in every frame of a directory; prints one CSV row per frame, then a
+    /// JSON summary (counters, and the position error when a truth.csv is beside the frames)
+    /// on standard error.
+    Detect {
+        /// Directory of PNG/PGM frames.
+        dir: PathBuf,
+        /// Perception process config whose [camera] table holds the calibration and marker.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Scenario whose [vision] table gives the defaults.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+}
+
+/// Run the tool.
+pub fn run(what: CameraCmd) -> Result<()> {
+    match what {
+        CameraCmd::Render {
+            scenario,
+            seconds,
+            out,
+        } => {
+            let (sc, dir) = nodes::load_scenario(scenario.as_deref())?;
+            let n = camera::render(&sc, &dir, &out, seconds)?;
+            tracing::info!(frames = n, "frames written to {}", out.display());
+        }
+        CameraCmd::Detect {
+            dir,
+            config,
+            scenario,
+        } => {
+            let (sc, _) = nodes::load_scenario(scenario.as_deref())?;
+            let cfg: nodes::perception::PerceptionNodeConfig =
+                nodes::load_config(config.as_deref())?;
+            let stdout = std::io::stdout();
+            let mut rows = std::io::BufWriter::new(stdout.lock());
+            let r = camera::detect(&dir, &cfg.camera, &sc.vision, &mut rows)?;
+            rows.flush()?;
+            eprintln!("{}", serde_json::to_string_pretty(&r)?);
+        }
+    }
+    Ok(())
+}

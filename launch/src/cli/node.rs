@@ -1,0 +1,46 @@
+//! `hrc node <name>`: one process of the pipeline (the `nodes` crate).
+
+use anyhow::Result;
+use nodes::Common;
+use nodes::backends::BackendKind;
+
+/// The pipeline's processes, each started as `hrc node <name>` (by `hrc up`, a shell script or
+/// a systemd unit).
+#[derive(Debug, clap::Subcommand)]
+pub enum NodeKind {
+    /// The simulated cell: operator, camera, and the simulated Panda answering the bridge.
+    #[command(name = "sim_robot")]
+    SimRobot {
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Marker observations to obstacle estimates.
+    Perception {
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Obstacle estimates and robot state to setpoints.
+    Planner {
+        #[command(flatten)]
+        common: Common,
+    },
+    /// The 1 kHz robot bridge.
+    #[command(name = "robot_bridge")]
+    RobotBridge {
+        #[command(flatten)]
+        common: Common,
+        /// Backend, replacing the config file's.
+        #[arg(long, value_enum)]
+        backend: Option<BackendKind>,
+    },
+}
+
+/// Run the process until it ends or a termination signal arrives.
+pub fn run(which: NodeKind) -> Result<()> {
+    match which {
+        NodeKind::SimRobot { common } => nodes::sim_cell::run(&common),
+        NodeKind::Perception { common } => nodes::perception::run(&common),
+        NodeKind::Planner { common } => nodes::planner::run(&common),
+        NodeKind::RobotBridge { common, backend } => nodes::robot_bridge::run(&common, backend),
+    }
+}

@@ -1,0 +1,99 @@
+//! `hrc sim`: the stages in lockstep on one scenario ([`crate::harness::sim`]).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use nodes::stages::controllers::Controller;
+
+use crate::harness::{report, sim};
+
+/// `hrc sim --camera`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum CameraArg {
+    /// The noise model.
+    Markers,
+    /// Rendered frames through the AprilTag detector.
+    Rendered,
+}
+
+impl From<CameraArg> for sim_robot::camera::CameraSource {
+    fn from(c: CameraArg) -> Self {
+        match c {
+            CameraArg::Markers => Self::Markers,
+            CameraArg::Rendered => Self::Rendered,
+        }
+    }
+}
+
+/// `hrc sim` arguments.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scenario file.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Blend knob xi, replacing the scenario's.
+    #[arg(long)]
+    pub xi: Option<f64>,
+    /// Controller.
+    #[arg(long, value_enum, default_value_t = Controller::BsplineHmm)]
+    pub controller: Controller,
+    /// Seed, replacing the scenario's.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Switch the ISO/TS 15066 monitor in the bridge on.
+    #[arg(long)]
+    pub ssm: bool,
+    /// Where camera observations come from, replacing the scenario's `camera.source`:
+    /// `markers` (noise model) or `rendered` (rendered frames through the AprilTag detector).
+    #[arg(long, value_enum)]
+    pub camera: Option<CameraArg>,
+    /// Print one JSON object with the metrics on standard output.
+    #[arg(long)]
+    pub json: bool,
+    /// Write trace.csv and Figure 9 style plots (SVG) into this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Run the scenario and print its metrics.
+pub fn run(a: Args) -> Result<()> {
+    let (mut sc, dir) = nodes::load_scenario(a.scenario.as_deref())?;
+    if let Some(c) = a.camera {
+        sc.camera.source = c.into();
+    }
+    let opts = sim::SimOptions {
+        controller: a.controller,
+        xi: a.xi,
+        seed: a.seed,
+        ssm: a.ssm,
+        trace_every: if a.out.is_some() { 10 } else { 1000 },
+        ..sim::SimOptions::default()
+    };
+    let wall = std::time::Instant::now();
+    let run = sim::run(&sc, &dir, &opts)?;
+    let wall_s = wall.elapsed().as_secs_f64();
+    if let Some(d) = &a.out {
+        report::write(&run, d)?;
+        tracing::info!("trace and plots written to {}", d.display());
+    }
+    tracing::info!(
+        scenario = sc.name,
+        controller = a.controller.name(),
+        simulated_s = run.simulated_s,
+        wall_s,
+        real_time_factor = run.simulated_s / wall_s,
+        passed = run.passed,
+        "simulation finished"
+    );
+    tracing::info!(camera = ?run.camera, "camera");
+    if let Some(d) = &run.detector {
+        tracing::info!(detector = ?d, "rendered frames");
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(&run.metrics)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&run.metrics)?);
+        println!("passed: {}", run.passed);
+    }
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! `hrc up`: a launch file's processes, supervised and recorded ([`crate::ops::up`]).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use crate::ops::up::{self, LaunchFile, UpOptions};
+
+/// `hrc up` arguments.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Launch file (TOML); the built-in default when absent.
+    pub launch: Option<PathBuf>,
+    /// Stop after this many seconds (otherwise: when the simulated cell finishes, or on
+    /// SIGINT/SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Run folder (recording, logs, summary); runs/<timestamp>/ when absent.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Service prefix, replacing the launch file's.
+    #[arg(long)]
+    pub prefix: Option<String>,
+}
+
+/// Run it; prints the summary as JSON.
+pub fn run(a: Args) -> Result<()> {
+    let (lf, base) = match &a.launch {
+        Some(p) => (
+            LaunchFile::parse(
+                &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+                &p.display().to_string(),
+            )?,
+            p.parent().map(PathBuf::from).unwrap_or_default(),
+        ),
+        None => (
+            LaunchFile::parse(up::DEFAULT_LAUNCH, "built-in launch file")?,
+            PathBuf::from("."),
+        ),
+    };
+    if let Some(d) = a.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be positive, got {d}"
+        );
+    }
+    let out_dir = match a.out {
+        Some(o) => o,
+        None => crate::ops::record::default_out(&std::env::current_dir()?)
+            .parent()
+            .map(PathBuf::from)
+            .context("run folder")?,
+    };
+    let summary = up::run(
+        &lf,
+        &base,
+        &UpOptions {
+            duration_s: a.duration,
+            out_dir: out_dir.clone(),
+            prefix: a.prefix,
+            exe: std::env::current_exe()?,
+        },
+    )?;
+    match summary {
+        Some(summary) => {
+            println!("{}", serde_json::to_string_pretty(&summary)?);
+            tracing::info!(
+                passed = summary.passed,
+                gaps = summary.sequence_gaps,
+                "run summary written to {}",
+                out_dir.join("summary.json").display()
+            );
+        }
+        None => tracing::info!("not recorded (record = false): no summary"),
+    }
+    Ok(())
+}

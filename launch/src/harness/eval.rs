@@ -1,0 +1,275 @@
+//! `hrc eval`: every scenario of a folder × controllers × xi values × seeds, on both cores, and
+//! a table per controller and xi aggregated over encounters like the paper: rho as a
+//! percentage of all encounters, means ± standard deviations over runs (ΔL, T_comp) or events
+//! (T_stop), plus completion, passes and time overhead.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use sim_robot::scenario::Scenario;
+
+use super::sim::{self, SimOptions};
+use nodes::stages::controllers::Controller;
+
+/// One configuration to evaluate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Config {
+    /// Controller.
+    pub controller: Controller,
+    /// xi (bspline-hmm only).
+    pub xi: Option<f64>,
+    /// ISO/TS 15066 monitor on.
+    pub ssm: bool,
+}
+
+/// The configurations of a run: `bspline-hmm` once per xi (each checked by the planner's own
+/// rule), every other controller once.
+pub fn expand(controllers: &[Controller], xis: &[f64], ssm: bool) -> Result<Vec<Config>> {
+    for &x in xis {
+        planner::xi::check(x).context("--xi")?;
+    }
+    let mut configs = Vec::new();
+    for &controller in controllers {
+        if controller == Controller::BsplineHmm {
+            configs.extend(xis.iter().map(|&x| Config {
+                controller,
+                xi: Some(x),
+                ssm,
+            }));
+        } else {
+            configs.push(Config {
+                controller,
+                xi: None,
+                ssm,
+            });
+        }
+    }
+    Ok(configs)
+}
+
+/// Aggregate of one configuration.
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct Row {
+    /// Controller name.
+    pub controller: String,
+    /// xi, when it applies.
+    pub xi: Option<f64>,
+    /// Monitor on.
+    pub ssm: bool,
+    /// Runs.
+    pub runs: usize,
+    /// Encounters, all runs.
+    pub encounters: u32,
+    /// rho over all encounters (%).
+    pub rho_pct: Option<f64>,
+    /// ΔL mean.
+    pub delta_l_mean: f64,
+    /// ΔL standard deviation.
+    pub delta_l_sd: f64,
+    /// T_stop mean over stop events (s).
+    pub t_stop_mean_s: Option<f64>,
+    /// T_stop standard deviation (s).
+    pub t_stop_sd_s: Option<f64>,
+    /// Stop events.
+    pub stops: usize,
+    /// T_comp mean (µs).
+    pub t_comp_mean_us: f64,
+    /// T_comp standard deviation (µs).
+    pub t_comp_sd_us: f64,
+    /// Runs that completed every pass (%).
+    pub completed_pct: f64,
+    /// Runs that passed: safe and done within budget (%).
+    pub passed_pct: f64,
+    /// Mean task-time overhead versus nominal (%), completed runs.
+    pub time_overhead_pct: f64,
+    /// Smallest distance over all runs (m).
+    pub min_distance_m: Option<f64>,
+    /// Limit violations, all runs.
+    pub limit_violations: u64,
+    /// Real-time factor per core: simulated seconds over the wall seconds of the runs.
+    pub speedup: f64,
+    /// Simulated seconds, all runs.
+    pub simulated_s: f64,
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64;
+    (m, var.sqrt())
+}
+
+/// One simulation of a job list: scenario `scenario` of the suite under `cfg` with seed offset
+/// `seed`.
+#[derive(Debug, Clone, Copy)]
+pub struct Job {
+    /// Index of the scenario in the suite.
+    pub scenario: usize,
+    /// Seed offset (the scenario's seed plus 1000 × this).
+    pub seed: u64,
+    /// Configuration.
+    pub cfg: Config,
+}
+
+/// Run `jobs` over `suites[k]` (the suite of job group `k`) on `threads` threads, taking the
+/// next job whenever a thread is free so both cores stay busy to the end. `done` is called
+/// after every job with the number finished. Results come back in job order.
+pub fn run_jobs(
+    suites: &[&[(PathBuf, Scenario)]],
+    jobs: &[(usize, Job)],
+    threads: usize,
+    done: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<sim::SimRun>> {
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<sim::SimRun>>>> =
+        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(g, job)) = jobs.get(k) else { break };
+                    let (path, sc) = &suites[g][job.scenario];
+                    let opts = SimOptions {
+                        controller: job.cfg.controller,
+                        xi: job.cfg.xi,
+                        seed: Some(sc.seed.wrapping_add(1000 * job.seed)),
+                        ssm: job.cfg.ssm,
+                        trace_every: 0,
+                        ..SimOptions::default()
+                    };
+                    let r = sim::run(sc, path.parent().unwrap_or(Path::new(".")), &opts)
+                        .with_context(|| path.display().to_string());
+                    results.lock().expect("lock")[k] = Some(r);
+                    done(finished.fetch_add(1, Ordering::Relaxed) + 1);
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .expect("lock")
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect()
+}
+
+/// Jobs for one configuration: every scenario of a suite of `n` × `seeds` seeds.
+pub fn jobs(n: usize, cfg: Config, seeds: u64) -> Vec<Job> {
+    (0..n)
+        .flat_map(|scenario| {
+            (0..seeds).map(move |seed| Job {
+                scenario,
+                seed,
+                cfg,
+            })
+        })
+        .collect()
+}
+
+/// Run a configuration over the suite with `seeds` seeds each, on `threads` threads.
+pub fn evaluate(
+    suite: &[(PathBuf, Scenario)],
+    cfg: Config,
+    seeds: u64,
+    threads: usize,
+) -> Result<Row> {
+    let jobs: Vec<(usize, Job)> = jobs(suite.len(), cfg, seeds)
+        .into_iter()
+        .map(|j| (0, j))
+        .collect();
+    let runs = run_jobs(&[suite], &jobs, threads, &|_| {})?;
+    Ok(aggregate(cfg, &runs))
+}
+
+/// Aggregate the runs of one configuration. `speedup` is the real-time factor per core:
+/// simulated seconds over the wall seconds the runs took, each on its own core.
+pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
+    let simulated: f64 = runs.iter().map(|r| r.simulated_s).sum();
+    let encounters: u32 = runs.iter().map(|r| r.metrics.encounters).sum();
+    let safe: u32 = runs.iter().map(|r| r.metrics.safe_encounters).sum();
+    let dl: Vec<f64> = runs.iter().map(|r| r.metrics.delta_l).collect();
+    let stops: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.metrics.stop_times.iter().copied())
+        .collect();
+    let comp: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.metrics.compute_ns.iter().map(|&c| c as f64 / 1000.0))
+        .collect();
+    let (dlm, dls) = mean_sd(&dl);
+    let (tsm, tss) = mean_sd(&stops);
+    let (tcm, tcs) = mean_sd(&comp);
+    let n = runs.len().max(1) as f64;
+    let done: Vec<&sim::SimRun> = runs.iter().filter(|r| r.metrics.completed).collect();
+    let overhead = done
+        .iter()
+        .map(|r| (r.metrics.task_time_s / r.metrics.nominal_task_time_s - 1.0) * 100.0)
+        .sum::<f64>()
+        / done.len().max(1) as f64;
+    Row {
+        controller: cfg.controller.name().into(),
+        xi: cfg.xi,
+        ssm: cfg.ssm,
+        runs: runs.len(),
+        encounters,
+        rho_pct: (encounters > 0).then(|| 100.0 * safe as f64 / encounters as f64),
+        delta_l_mean: dlm,
+        delta_l_sd: dls,
+        t_stop_mean_s: (!stops.is_empty()).then_some(tsm),
+        t_stop_sd_s: (stops.len() > 1).then_some(tss),
+        stops: stops.len(),
+        t_comp_mean_us: tcm,
+        t_comp_sd_us: tcs,
+        completed_pct: 100.0 * done.len() as f64 / n,
+        passed_pct: 100.0 * runs.iter().filter(|r| r.passed).count() as f64 / n,
+        time_overhead_pct: overhead,
+        min_distance_m: runs
+            .iter()
+            .filter_map(|r| r.metrics.min_distance_m)
+            .reduce(f64::min),
+        limit_violations: runs.iter().map(|r| r.metrics.limit_violations).sum(),
+        speedup: simulated / runs.iter().map(|r| r.wall_s).sum::<f64>(),
+        simulated_s: simulated,
+    }
+}
+
+/// A Markdown table of rows.
+pub fn table(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "| controller | xi | SSM | runs | encounters | rho (%) | ΔL | T_stop (s) | T_comp (µs) | completed (%) | passed (%) | time overhead (%) | min dist (m) | limit viol. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {:.3} ± {:.3} | {} | {:.2} ± {:.2} | {:.0} | {:.0} | {:.1} | {} | {} |\n",
+            r.controller,
+            opt(r.xi, 2),
+            if r.ssm { "on" } else { "off" },
+            r.runs,
+            r.encounters,
+            opt(r.rho_pct, 2),
+            r.delta_l_mean,
+            r.delta_l_sd,
+            match (r.t_stop_mean_s, r.t_stop_sd_s) {
+                (Some(m), Some(sd)) => format!("{m:.3} ± {sd:.3} ({})", r.stops),
+                (Some(m), None) => format!("{m:.3} ({})", r.stops),
+                _ => "–".into(),
+            },
+            r.t_comp_mean_us,
+            r.t_comp_sd_us,
+            r.completed_pct,
+            r.passed_pct,
+            r.time_overhead_pct,
+            opt(r.min_distance_m, 3),
+            r.limit_violations
+        );
+    }
+    s
+}

@@ -1,0 +1,311 @@
+//! The paper's Table 1 metrics, with our definitions (DESIGN.md §7).
+//!
+//! * `rho`: share of encounters in which the true hand-to-EE distance stayed at or above the
+//!   safety distance (0.10 m). An encounter starts when the distance first drops below the
+//!   engagement distance (0.30 m) and ends when it rises above it plus a 0.05 m hysteresis.
+//! * `delta_l`: mean distance of the measured EE from the nominal path (sampled every 10 ms
+//!   until the task is done), divided by the nominal path length.
+//! * `t_stop_s`: from the moment a risk is perceived (`alpha_hat` falls below 0.99 while the
+//!   robot moves freely) until `alpha` reaches 0, averaged over the events where it does; `null`
+//!   if it never does.
+//! * `t_comp_us_p50/p99`: compute time of one controller step.
+//! * `min_distance_m`, `completed`, `task_time_s`, `nominal_task_time_s`, `limit_violations`
+//!   (commanded stream beyond the Panda's Cartesian limits, or an error from the robot).
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use nodes::stages::controllers::Output;
+
+/// Engagement distance (m).
+pub const ENGAGEMENT_M: f64 = 0.30;
+/// Hysteresis on leaving an encounter (m).
+pub const HYSTERESIS_M: f64 = 0.05;
+/// Safety distance (m).
+pub const SAFETY_M: f64 = 0.10;
+
+/// Metrics of one run; serialises to exactly the keys `hrc sim --json` prints.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunMetrics {
+    /// Share of safe encounters (`null` without encounters).
+    pub rho: Option<f64>,
+    /// Encounters.
+    pub encounters: u32,
+    /// Normalised mean path deviation.
+    pub delta_l: f64,
+    /// Mean stop time (s).
+    pub t_stop_s: Option<f64>,
+    /// Median controller step (µs).
+    pub t_comp_us_p50: f64,
+    /// 99th percentile controller step (µs).
+    pub t_comp_us_p99: f64,
+    /// Smallest true hand-to-EE distance (m).
+    pub min_distance_m: Option<f64>,
+    /// Every pass done.
+    pub completed: bool,
+    /// Time to finish (s; the run's length if not done).
+    pub task_time_s: f64,
+    /// Passes × pass time (s).
+    pub nominal_task_time_s: f64,
+    /// Limit violations.
+    pub limit_violations: u64,
+    /// Engagement distance used (m).
+    pub engagement_distance_m: f64,
+    /// Safety distance used (m).
+    pub safety_distance_m: f64,
+    /// Safe encounters (for aggregation).
+    #[serde(skip)]
+    pub safe_encounters: u32,
+    /// Every stop time (for aggregation).
+    #[serde(skip)]
+    pub stop_times: Vec<f64>,
+    /// Every compute time (ns, for aggregation).
+    #[serde(skip)]
+    pub compute_ns: Vec<u64>,
+}
+
+impl RunMetrics {
+    /// No encounter went below the safety distance, and the robot never broke a limit.
+    pub fn safe(&self) -> bool {
+        self.safe_encounters == self.encounters && self.limit_violations == 0
+    }
+}
+
+/// Accumulates the metrics during a run.
+#[derive(Debug, Clone)]
+pub struct MetricsBuilder {
+    path: Vec<Vector3<f64>>,
+    near_segment: usize,
+    length: f64,
+    nominal_time: f64,
+    in_encounter: Option<f64>,
+    encounters: u32,
+    safe: u32,
+    dev_sum: f64,
+    dev_n: u64,
+    ticks: u64,
+    done: bool,
+    min_distance: Option<f64>,
+    compute: Vec<u64>,
+    risk_since: Option<f64>,
+    armed: bool,
+    stops: Vec<f64>,
+    violations: u64,
+    time: f64,
+}
+
+impl MetricsBuilder {
+    /// For a nominal path (samples), its length and the nominal task time.
+    pub fn new(path: &[Vector3<f64>], length: f64, nominal_time: f64) -> Self {
+        Self {
+            path: path.to_vec(),
+            near_segment: 0,
+            length,
+            nominal_time,
+            in_encounter: None,
+            encounters: 0,
+            safe: 0,
+            dev_sum: 0.0,
+            dev_n: 0,
+            ticks: 0,
+            done: false,
+            min_distance: None,
+            compute: Vec::with_capacity(1 << 14),
+            risk_since: None,
+            armed: true,
+            stops: Vec::new(),
+            violations: 0,
+            time: 0.0,
+        }
+    }
+
+    /// Distance from `x` to the sampled nominal path: a scan of the 40 segments around the
+    /// last nearest one (the EE moves at most a few millimetres per sample), and of the whole
+    /// path every 100 samples so that a jump to another part of the path is found.
+    fn path_distance(&mut self, x: &Vector3<f64>) -> f64 {
+        let segments = self.path.len().saturating_sub(1);
+        let (lo, hi) = if self.dev_n % 100 == 0 {
+            (0, segments)
+        } else {
+            (
+                self.near_segment.saturating_sub(20),
+                (self.near_segment + 20).min(segments),
+            )
+        };
+        let mut best = f64::INFINITY;
+        for i in lo..hi {
+            let (a, b) = (self.path[i], self.path[i + 1]);
+            let ab = b - a;
+            let l2 = ab.norm_squared();
+            let t = if l2 > 0.0 {
+                ((x - a).dot(&ab) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let d = (a + ab * t - x).norm();
+            if d < best {
+                best = d;
+                self.near_segment = i;
+            }
+        }
+        best
+    }
+
+    /// After each controller step.
+    pub fn planner_step(&mut self, o: &Output) {
+        self.compute.push(o.compute_ns);
+        self.done |= o.done;
+        // An event starts when a risk is perceived while the robot moves freely (alpha > 0.5),
+        // and ends when alpha reaches 0 or the risk goes away; it is re-armed once the robot
+        // moves freely again (so a stopped robot whose risk flickers is not a new event).
+        if o.alpha > 0.5 && o.alpha_hat >= 0.99 {
+            self.armed = true;
+        }
+        if o.alpha_hat >= 0.99 {
+            self.risk_since = None;
+        } else if self.armed {
+            let since = *self.risk_since.get_or_insert(self.time);
+            if o.alpha == 0.0 {
+                self.stops.push(self.time - since);
+                self.risk_since = None;
+                self.armed = false;
+            }
+        }
+    }
+
+    /// A limit violation (commanded stream or robot error).
+    pub fn limit_violation(&mut self) {
+        self.violations += 1;
+    }
+
+    /// Every 1 ms tick.
+    pub fn tick(&mut self, t: f64, ee: &Vector3<f64>, hand: Option<&Vector3<f64>>) {
+        self.time = t;
+        self.ticks += 1;
+        if !self.done && self.ticks % 10 == 0 {
+            let d = self.path_distance(ee);
+            self.dev_sum += d;
+            self.dev_n += 1;
+        }
+        let Some(h) = hand else {
+            if let Some(m) = self.in_encounter.take() {
+                self.close(m);
+            }
+            return;
+        };
+        let d = (h - ee).norm();
+        self.min_distance = Some(self.min_distance.map_or(d, |m| m.min(d)));
+        match self.in_encounter {
+            None if d < ENGAGEMENT_M => self.in_encounter = Some(d),
+            Some(m) if d > ENGAGEMENT_M + HYSTERESIS_M => self.close(m),
+            Some(m) => self.in_encounter = Some(m.min(d)),
+            None => {}
+        }
+    }
+
+    fn close(&mut self, min: f64) {
+        self.in_encounter = None;
+        self.encounters += 1;
+        if min >= SAFETY_M {
+            self.safe += 1;
+        }
+    }
+
+    /// The final figures; `done_at` is when every pass was done, `duration` the run's length.
+    pub fn finish(mut self, done_at: Option<f64>, duration: f64) -> RunMetrics {
+        if let Some(m) = self.in_encounter.take() {
+            self.close(m);
+        }
+        let mut c = self.compute.clone();
+        c.sort_unstable();
+        let pct = |q: f64| {
+            if c.is_empty() {
+                0.0
+            } else {
+                c[((c.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0
+            }
+        };
+        RunMetrics {
+            rho: (self.encounters > 0).then(|| self.safe as f64 / self.encounters as f64),
+            encounters: self.encounters,
+            delta_l: if self.dev_n > 0 {
+                self.dev_sum / self.dev_n as f64 / self.length
+            } else {
+                0.0
+            },
+            t_stop_s: (!self.stops.is_empty())
+                .then(|| self.stops.iter().sum::<f64>() / self.stops.len() as f64),
+            t_comp_us_p50: pct(0.5),
+            t_comp_us_p99: pct(0.99),
+            min_distance_m: self.min_distance,
+            completed: done_at.is_some(),
+            task_time_s: done_at.unwrap_or(duration),
+            nominal_task_time_s: self.nominal_time,
+            limit_violations: self.violations,
+            engagement_distance_m: ENGAGEMENT_M,
+            safety_distance_m: SAFETY_M,
+            safe_encounters: self.safe,
+            stop_times: self.stops,
+            compute_ns: self.compute,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn encounters_with_hysteresis() {
+        let path = [Vector3::zeros(), Vector3::x()];
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        let ee = Vector3::zeros();
+        // In at 0.29, jitter around 0.31 (inside the hysteresis), down to 0.08, out at 0.36.
+        for (k, d) in [0.5, 0.29, 0.31, 0.32, 0.2, 0.08, 0.2, 0.36, 0.5, 0.25, 0.4]
+            .iter()
+            .enumerate()
+        {
+            m.tick(k as f64, &ee, Some(&Vector3::new(*d, 0.0, 0.0)));
+        }
+        let r = m.finish(Some(1.0), 1.0);
+        assert_eq!((r.encounters, r.safe_encounters), (2, 1));
+        assert_eq!(r.rho, Some(0.5));
+        assert_eq!(r.min_distance_m, Some(0.08));
+    }
+
+    #[test]
+    fn stop_time_from_risk_to_zero() {
+        let path = [Vector3::zeros(), Vector3::x()];
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        let o = |alpha_hat: f64, alpha: f64| Output {
+            position: Vector3::zeros(),
+            velocity: Vector3::zeros(),
+            alpha,
+            alpha_hat,
+            state: 0,
+            done: false,
+            compute_ns: 1000,
+        };
+        // One real stop (0.2 s), then a flicker of the risk while still stopped: no new event.
+        for (k, (ah, a)) in [
+            (1.0, 1.0),
+            (0.5, 0.9),
+            (0.1, 0.5),
+            (0.0, 0.0),
+            (0.0, 0.0),
+            (1.0, 0.01),
+            (0.5, 0.0),
+            (1.0, 0.2),
+        ]
+        .iter()
+        .enumerate()
+        {
+            m.tick(k as f64 * 0.1, &Vector3::zeros(), None);
+            m.planner_step(&o(*ah, *a));
+        }
+        let r = m.finish(None, 1.0);
+        assert_eq!(r.stop_times.len(), 1);
+        assert!((r.t_stop_s.unwrap() - 0.2).abs() < 1e-12);
+        assert!(!r.completed);
+    }
+}

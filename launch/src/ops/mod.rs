@@ -1,0 +1,14 @@
+//! Operations tooling around the processes: [`up`] starts and supervises a launch file's
+//! processes and summarises the run; [`record`] writes every topic to MCAP ([`records`] are the
+//! JSON records, [`recording`] reads a file back); [`replay`] feeds a recording into the
+//! pipeline; [`profile`] turns a recording's stage stamps into latency tables; [`camera`]
+//! renders and measures recorded camera frames; [`cpu`] reads the machine's CPU shares.
+
+pub mod camera;
+pub mod cpu;
+pub mod profile;
+pub mod record;
+pub mod recording;
+pub mod records;
+pub mod replay;
+pub mod up;

@@ -1,0 +1,123 @@
+//! Reading a recording back: every `/hrc/<topic>` JSON channel into typed records with their
+//! log times, the channel list, and the recorder's `hrc.recording` metadata.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use serde::de::DeserializeOwned;
+
+use crate::ops::records::{CommandRec, MarkerRec, ObstacleRec, SetpointRec, StateRec, TruthRec};
+
+/// A record with the time the recorder took it (ns).
+#[derive(Debug, Clone)]
+pub struct At<T> {
+    /// `log_time`.
+    pub log_time: u64,
+    /// `publish_time`.
+    pub publish_time: u64,
+    /// The record.
+    pub rec: T,
+}
+
+/// One channel of the file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelInfo {
+    /// Topic.
+    pub topic: String,
+    /// Schema name.
+    pub schema: String,
+    /// Message encoding.
+    pub encoding: String,
+    /// Messages.
+    pub count: u64,
+}
+
+/// A recording.
+#[derive(Debug, Default)]
+pub struct Recording {
+    pub markers: Vec<At<MarkerRec>>,
+    pub obstacles: Vec<At<ObstacleRec>>,
+    pub setpoints: Vec<At<SetpointRec>>,
+    pub commands: Vec<At<CommandRec>>,
+    pub feedback: Vec<At<StateRec>>,
+    pub states: Vec<At<StateRec>>,
+    pub truth: Vec<At<TruthRec>>,
+    /// Every channel, with its message count.
+    pub channels: Vec<ChannelInfo>,
+    /// The recorder's metadata (`hrc.recording`).
+    pub metadata: BTreeMap<String, String>,
+}
+
+fn push<T: DeserializeOwned>(v: &mut Vec<At<T>>, m: &mcap::Message) -> Result<()> {
+    let rec = serde_json::from_slice(&m.data)
+        .with_context(|| format!("message {} on {}", m.sequence, m.channel.topic))?;
+    v.push(At {
+        log_time: m.log_time,
+        publish_time: m.publish_time,
+        rec,
+    });
+    Ok(())
+}
+
+impl Recording {
+    /// Read `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::parse(&bytes).with_context(|| format!("in {}", path.display()))
+    }
+
+    /// Parse the bytes of an MCAP file.
+    pub fn parse(bytes: &[u8]) -> Result<Self> {
+        let mut r = Recording::default();
+        let mut counts: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
+        for m in mcap::MessageStream::new(bytes)? {
+            let m = m?;
+            let c = counts.entry(m.channel.id).or_insert_with(|| ChannelInfo {
+                topic: m.channel.topic.clone(),
+                schema: m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map_or(String::new(), |s| s.name.clone()),
+                encoding: m.channel.message_encoding.clone(),
+                count: 0,
+            });
+            c.count += 1;
+            let Some(topic) = m.channel.topic.strip_prefix("/hrc/") else {
+                continue;
+            };
+            match topic {
+                "camera/markers" => push(&mut r.markers, &m)?,
+                "perception/obstacle" => push(&mut r.obstacles, &m)?,
+                "planner/setpoint" => push(&mut r.setpoints, &m)?,
+                "robot/command" => push(&mut r.commands, &m)?,
+                "robot/feedback" => push(&mut r.feedback, &m)?,
+                "robot/state" => push(&mut r.states, &m)?,
+                "sim/ground_truth" => push(&mut r.truth, &m)?,
+                other => bail!("unknown topic /hrc/{other}"),
+            }
+        }
+        r.channels = counts.into_values().collect();
+        if let Ok(summary) = mcap::Summary::read(bytes)
+            && let Some(s) = summary
+        {
+            for idx in s.metadata_indexes {
+                if idx.name == "hrc.recording" {
+                    let meta = mcap::read::metadata(bytes, &idx)?;
+                    r.metadata = meta.metadata;
+                }
+            }
+        }
+        Ok(r)
+    }
+
+    /// Sequence gaps over all topics, as the recorder counted them.
+    pub fn gaps(&self) -> u64 {
+        self.metadata
+            .iter()
+            .filter(|(k, _)| k.ends_with(".gaps"))
+            .filter_map(|(_, v)| v.parse::<u64>().ok())
+            .sum()
+    }
+}

@@ -1,0 +1,250 @@
+//! `hrc node perception`: camera in, obstacle estimates out (DESIGN §4). The camera is either
+//! marker observations (`camera/markers`, the simulated cell's noise-model camera) or frames —
+//! the cell's rendered `camera/frames`, a directory of recorded frames, a live V4L2 camera — in
+//! which this process detects the AprilTag itself ([`crate::camera_input`]). Event driven:
+//! it wakes on every observation or frame and publishes the estimate it caused, carrying the
+//! camera's stamps; between them a timer publishes the estimate every `period_s`, so that
+//! readers see the track coast and get lost when the hand disappears, and a silent perception
+//! is noticed downstream.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use iceoryx2::prelude::*;
+use msgs::clock::{now_ns, now_s, ns_to_s};
+use msgs::frames::FrameSub;
+use msgs::ipc::{Ipc, Pub, Svc};
+use msgs::{Header, ObstacleEstimate, Stage, topics};
+use nalgebra::Vector3;
+use perception::{MarkerObservation, Tracker};
+use serde::Deserialize;
+use sim_robot::camera::CameraSource;
+use vision::FrameSource;
+
+use crate::camera_input::{CameraInputConfig, Detection, Input, capture_s};
+use crate::common::Common;
+use crate::wire;
+
+/// `[perception]` process settings.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerceptionNodeConfig {
+    /// Period of the estimates published between observations (s).
+    pub period_s: f64,
+    /// Where observations come from.
+    pub input: Input,
+    /// The camera path's calibration, marker and source (frame inputs).
+    pub camera: CameraInputConfig,
+    /// Real-time settings.
+    pub rt: msgs::rt::RtConfig,
+}
+
+impl Default for PerceptionNodeConfig {
+    fn default() -> Self {
+        Self {
+            period_s: 0.01,
+            input: Input::Scenario,
+            camera: CameraInputConfig::default(),
+            rt: Default::default(),
+        }
+    }
+}
+
+/// The tracker and the estimate publisher.
+struct Track {
+    tracker: Tracker,
+    out: Pub<ObstacleEstimate>,
+    period_s: f64,
+    last_pub: u64,
+}
+
+impl Track {
+    /// Feed an observation received at `rx` and publish the estimate it caused.
+    fn observe(&mut self, m: &msgs::MarkerObservation, rx: u64) -> Result<()> {
+        let now = ns_to_s(rx);
+        let obs = MarkerObservation {
+            capture_time: capture_s(&m.header),
+            position_cam: Vector3::from(m.position_cam),
+        };
+        // Refused input (non-finite, out of order, outliers) is counted by the tracker.
+        let _ = self.tracker.observe(&obs, now);
+        let mut e = wire::estimate_to_msg(&self.tracker.estimate(now)?);
+        e.header.inherit(&m.header);
+        e.header.source_seq = m.header.seq;
+        e.header.stamp(Stage::PerceptionIn, rx);
+        let sent = now_ns();
+        e.header.stamp(Stage::PerceptionOut, sent);
+        self.out.send(e)?;
+        // From the publication, not the reception: detection may have taken a while, and a
+        // timer estimate right behind this one would hide it from the planner.
+        self.last_pub = sent;
+        Ok(())
+    }
+
+    /// Publish the estimate if nothing went out for about a period.
+    fn tick(&mut self) -> Result<()> {
+        let now = now_ns();
+        if ns_to_s(now.saturating_sub(self.last_pub)) >= 0.9 * self.period_s {
+            let mut e = wire::estimate_to_msg(&self.tracker.estimate(now_s())?);
+            e.header = Header::new(0);
+            e.header.stamp(Stage::PerceptionOut, now_ns());
+            self.out.send(e)?;
+            self.last_pub = now;
+        }
+        Ok(())
+    }
+}
+
+/// Run perception until a termination signal arrives (or a recorded source ends).
+pub fn run(common: &Common) -> Result<()> {
+    let cfg: PerceptionNodeConfig = common.config()?;
+    anyhow::ensure!(
+        cfg.period_s.is_finite() && cfg.period_s > 0.0 && cfg.period_s <= 0.1,
+        "period_s must be in (0, 0.1] s, got {}",
+        cfg.period_s
+    );
+    crate::common::apply_rt(&cfg.rt)?;
+    let (sc, _) = common.scenario()?;
+    let input = match cfg.input {
+        Input::Scenario if sc.camera.source == CameraSource::Rendered => Input::Frames,
+        Input::Scenario => Input::Markers,
+        i => i,
+    };
+    let ipc = Ipc::new("perception", &common.prefix)?;
+    let mut track = Track {
+        tracker: Tracker::new(sc.perception.clone())?,
+        out: ipc.publisher(topics::OBSTACLE)?,
+        period_s: cfg.period_s,
+        last_pub: 0,
+    };
+    tracing::info!(?input, "perception up");
+    let waitset = WaitSetBuilder::new().create::<Svc>().context("WaitSet")?;
+    let _tick = waitset
+        .attach_interval(Duration::from_secs_f64(cfg.period_s))
+        .context("attaching the interval")?;
+    match input {
+        Input::Markers | Input::Scenario => {
+            let markers = ipc.subscriber(topics::MARKERS, 64, true)?;
+            let on_marker = waitset
+                .attach_notification(markers.listener().context("marker listener")?)
+                .context("attaching the marker listener")?;
+            let r = crate::common::drive(&waitset, &on_marker, |woke| {
+                if woke {
+                    markers.clear_events();
+                }
+                while let Some(m) = markers.receive()? {
+                    track.observe(&m, now_ns())?;
+                }
+                track.tick()?;
+                Ok(true)
+            })?;
+            tracing::info!(?r, "perception stopped");
+        }
+        Input::Frames => {
+            let mut det = Detection::new(&cfg.camera, &sc.vision, ipc.publisher(topics::MARKERS)?)?;
+            let frames = FrameSub::new(&ipc)?;
+            let on_frame = waitset
+                .attach_notification(frames.listener())
+                .context("attaching the frame listener")?;
+            let r = crate::common::drive(&waitset, &on_frame, |woke| {
+                if woke {
+                    frames.clear_events();
+                }
+                if let Some(fh) = frames.latest(&mut det.frame.data, &mut det.stats.skipped)? {
+                    let rx = now_ns();
+                    det.frame.width = fh.width;
+                    det.frame.height = fh.height;
+                    if let Some(m) = det.process(&fh.header)? {
+                        track.observe(&m, rx)?;
+                    }
+                }
+                track.tick()?;
+                Ok(true)
+            })?;
+            det.report();
+            tracing::info!(?r, "perception stopped");
+        }
+        Input::Directory | Input::V4l => {
+            let mut det = Detection::new(&cfg.camera, &sc.vision, ipc.publisher(topics::MARKERS)?)?;
+            let mut src = open_source(input, &cfg.camera, det.intrinsics())?;
+            let paced = input == Input::Directory;
+            let (mut first, start) = (None::<u64>, now_ns());
+            while ipc.wait(Duration::ZERO) {
+                match src.next_frame(&mut det.frame) {
+                    Ok(true) => {}
+                    Ok(false) => {
+                        tracing::info!("the recorded frames are done");
+                        break;
+                    }
+                    Err(e) if e.is_skippable() => {
+                        tracing::warn!("skipped: {e}");
+                        det.undecodable();
+                        continue;
+                    }
+                    Err(e) => return Err(e).context("camera"),
+                }
+                let mut h = Header::new(det.frame.seq);
+                if paced {
+                    // Recorded frames keep their spacing; their stamps are another clock's.
+                    let f0 = *first.get_or_insert(det.frame.capture_ns);
+                    let due = start + det.frame.capture_ns.saturating_sub(f0);
+                    if !crate::common::sleep_until(&ipc, due, || false) {
+                        break;
+                    }
+                    h.stamp(Stage::Capture, now_ns());
+                } else {
+                    h.stamp(Stage::Capture, det.frame.capture_ns);
+                }
+                let rx = now_ns();
+                h.stamp(Stage::CameraOut, rx);
+                if let Some(m) = det.process(&h)? {
+                    track.observe(&m, rx)?;
+                }
+                track.tick()?;
+            }
+            det.report();
+            tracing::info!("perception stopped");
+        }
+    }
+    tracing::info!(counters = ?track.tracker.counters(), "tracker");
+    Ok(())
+}
+
+fn open_source(
+    input: Input,
+    cam: &CameraInputConfig,
+    intrinsics: &vision::Intrinsics,
+) -> Result<Box<dyn FrameSource>> {
+    match input {
+        Input::Directory => {
+            let dir = cam
+                .directory
+                .as_ref()
+                .context("input = \"directory\" needs camera.directory")?;
+            Ok(Box::new(vision::DirectorySource::open(
+                dir,
+                cam.fps.unwrap_or(30.0),
+            )?))
+        }
+        #[cfg(feature = "v4l")]
+        Input::V4l => {
+            let c = vision::v4l::V4lConfig {
+                device: cam.device.clone().unwrap_or_else(|| "/dev/video0".into()),
+                fps: cam.fps.unwrap_or(30.0).round() as u32,
+                latency_s: cam.latency_s.unwrap_or(0.03),
+            };
+            Ok(Box::new(vision::v4l::V4lSource::open(
+                &c,
+                intrinsics.width,
+                intrinsics.height,
+                now_ns,
+            )?))
+        }
+        #[cfg(not(feature = "v4l"))]
+        Input::V4l => {
+            let _ = (intrinsics, &cam.device, cam.latency_s);
+            anyhow::bail!("input = \"v4l\": this hrc was built without the `v4l` feature")
+        }
+        _ => unreachable!("not a frame source"),
+    }
+}

@@ -1,0 +1,215 @@
+//! `hrc node robot_bridge`: the 1 kHz loop (`docs/design.md` §5), ros2_control style: read
+//! the newest setpoint and obstacle estimate, run the bridge stage
+//! ([`crate::stages::bridge`]: filter, limits, watchdog, separation monitor, backend write),
+//! publish the measured state with the cycle's timing. Paced by an absolute deadline: sleep
+//! (iceoryx2 `node.wait`, which also ends the loop on SIGINT/SIGTERM) until `spin_us` before
+//! it, then spin. The backends are in [`crate::backends`].
+
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use msgs::clock::{now_ns, ns_to_s};
+use msgs::ipc::Ipc;
+use msgs::{Header, RobotState, Stage, topics, track_status};
+use nalgebra::Vector3;
+use robot_bridge::{BridgeConfig, ObstacleIn, SetpointIn};
+use serde::Deserialize;
+use sim_robot::{PandaConfig, SimBackend};
+
+use crate::backends::{AnyBackend, BackendKind, IpcBackend};
+use crate::common::Common;
+use crate::stages::bridge::{BridgeStage, Cycle};
+use crate::wire;
+
+/// `[robot_bridge]` process settings.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeNodeConfig {
+    /// Backend.
+    pub backend: BackendKind,
+    /// Robot address (franka backend).
+    pub robot_ip: String,
+    /// Spin this long before each deadline instead of sleeping (µs).
+    pub spin_us: u64,
+    /// How long to wait for the robot's first state at start-up (s).
+    pub connect_timeout_s: f64,
+    /// The bridge itself (filter, limits, watchdog, workspace, separation monitor).
+    pub bridge: BridgeConfig,
+    /// Real-time settings.
+    pub rt: msgs::rt::RtConfig,
+}
+
+impl Default for BridgeNodeConfig {
+    fn default() -> Self {
+        Self {
+            backend: BackendKind::Sim,
+            robot_ip: "172.16.0.2".into(),
+            spin_us: 200,
+            connect_timeout_s: 10.0,
+            bridge: BridgeConfig::default(),
+            rt: Default::default(),
+        }
+    }
+}
+
+/// The state the bridge process publishes after a cycle: the measured pose and joints, the
+/// commanded motion, the bridge's mode and speed scale (what the planner stage reads back as
+/// its [`crate::stages::planner::RobotFeedback`]), and the cycle's counters.
+pub fn state_msg(
+    c: &Cycle,
+    stage: &BridgeStage,
+    header: Header,
+    deadline_ns: u64,
+    overruns: u64,
+) -> RobotState {
+    RobotState {
+        header,
+        o_t_ee: panda::to_matrix(&c.measured.pose),
+        q: c.measured.q,
+        command_velocity: c.out.motion.v.into(),
+        command_acceleration: c.out.motion.a.into(),
+        deadline_ns,
+        cycle: c.measured.cycle,
+        robot_errors: stage.limit_violations() + stage.robot_errors(),
+        overruns,
+        speed_scale: c.out.ssm.map_or(1.0, |v| v.speed_scale),
+        mode: wire::mode_code(c.out.mode),
+        error: 0,
+    }
+}
+
+/// The setpoint message as the bridge stage's input.
+pub fn setpoint_in(sp: &msgs::Setpoint) -> SetpointIn {
+    SetpointIn {
+        stamp: sp.header.at(Stage::PlannerOut).map_or(f64::NAN, ns_to_s),
+        position: Vector3::from(sp.position),
+        velocity: Vector3::from(sp.velocity),
+    }
+}
+
+/// The estimate message as the bridge stage's input (the hand only while it is tracked).
+pub fn obstacle_in(e: &msgs::ObstacleEstimate) -> ObstacleIn {
+    ObstacleIn {
+        stamp: e.time_s,
+        hand: matches!(e.status, track_status::VALID | track_status::COASTING)
+            .then(|| Vector3::from(e.mean)),
+    }
+}
+
+/// Run the bridge until a termination signal arrives.
+pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
+    let mut cfg: BridgeNodeConfig = common.config()?;
+    if let Some(b) = backend {
+        cfg.backend = b;
+    }
+    cfg.bridge.validate().map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(
+        cfg.spin_us < 1000,
+        "spin_us must be below the 1000 µs period"
+    );
+    crate::common::apply_rt(&cfg.rt)?;
+    if let Err(e) = msgs::rt::set_timer_slack_ns(1) {
+        tracing::warn!("timer slack not set: {e}");
+    }
+    let ipc = Ipc::new("robot_bridge", &common.prefix)?;
+    let mut backend = match cfg.backend {
+        BackendKind::Sim => AnyBackend::Ipc(Box::new(IpcBackend::new(&ipc)?)),
+        BackendKind::InternalSim => {
+            let (sc, _) = common.scenario()?;
+            let first = planner::Planner::new(sc.planner.clone(), sc.task.clone())?
+                .last()
+                .position;
+            AnyBackend::Sim(Box::new(SimBackend::new(PandaConfig::resting_at(&first)?)))
+        }
+        #[cfg(feature = "franka")]
+        BackendKind::Franka => AnyBackend::Franka(Box::new(
+            robot_bridge::franka::FrankaBackend::connect(robot_bridge::franka::FrankaConfig {
+                address: cfg.robot_ip.clone(),
+                ..Default::default()
+            })?,
+        )),
+        #[cfg(not(feature = "franka"))]
+        BackendKind::Franka => bail!("this hrc was built without the `franka` feature"),
+    };
+    let setpoints = ipc.subscriber(topics::SETPOINT, 1, false)?;
+    let obstacles = ipc.subscriber(topics::OBSTACLE, 1, false)?;
+    let mut state_out = ipc.publisher(topics::STATE)?;
+    // The robot's state first: the bridge starts where the robot is.
+    let t_wait = now_ns();
+    let start = loop {
+        match backend.get().read() {
+            Ok(m) => break m,
+            Err(e) if ns_to_s(now_ns() - t_wait) > cfg.connect_timeout_s => {
+                bail!("no robot state after {} s: {e}", cfg.connect_timeout_s)
+            }
+            Err(_) => {
+                if !ipc.wait(Duration::from_millis(5)) {
+                    return Ok(());
+                }
+            }
+        }
+    };
+    let mut stage = BridgeStage::new(cfg.bridge, start).map_err(anyhow::Error::msg)?;
+    tracing::info!(backend = ?cfg.backend, "bridge up at 1 kHz");
+    const PERIOD: u64 = 1_000_000;
+    let mut deadline = now_ns() + PERIOD;
+    let mut sp_header = Header::new(0);
+    let mut last_obstacle: Option<ObstacleIn> = None;
+    let mut overruns = 0u64;
+    let spin = cfg.spin_us * 1000;
+    loop {
+        let now = now_ns();
+        if deadline > now + spin && !ipc.wait(Duration::from_nanos(deadline - now - spin)) {
+            break;
+        }
+        while now_ns() < deadline {
+            std::hint::spin_loop();
+        }
+        let t_start = now_ns();
+        // read
+        let mut sp_in = None;
+        if let Some(sp) = setpoints.latest()? {
+            sp_header = sp.header;
+            sp_in = Some(setpoint_in(&sp));
+        }
+        if let Some(e) = obstacles.latest()? {
+            last_obstacle = Some(obstacle_in(&e));
+        }
+        // update and write
+        let mut header = Header::new(0);
+        header.inherit(&sp_header);
+        header.stamp(Stage::BridgeIn, t_start);
+        if let AnyBackend::Ipc(b) = &mut backend {
+            b.header = header;
+            b.header.stamp(Stage::BridgeOut, now_ns());
+        }
+        let c = stage.cycle(
+            ns_to_s(t_start),
+            sp_in.as_ref(),
+            last_obstacle.as_ref(),
+            backend.get(),
+        )?;
+        if let Some(e) = &c.robot_error {
+            tracing::warn!("backend: {e}; recovered");
+        }
+        header.stamp(Stage::BridgeOut, now_ns());
+        let end = now_ns();
+        if end > deadline + PERIOD {
+            overruns += 1;
+        }
+        state_out.send(state_msg(&c, &stage, header, deadline, overruns))?;
+        deadline += PERIOD;
+        if end > deadline {
+            // Missed whole periods: start again from now rather than bursting to catch up.
+            deadline = end + PERIOD;
+        }
+    }
+    tracing::info!(
+        counters = ?stage.bridge().counters(),
+        overruns,
+        limit_violations = stage.limit_violations(),
+        robot_errors = stage.robot_errors(),
+        "bridge stopped"
+    );
+    Ok(())
+}

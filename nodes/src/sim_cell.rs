@@ -1,0 +1,230 @@
+//! `hrc node sim_robot`: the simulated cell. The operator's hand moves by the scenario, the
+//! camera sees its marker (fps, latency, noise, dropouts) and publishes observations, and the
+//! simulated Panda answers every 1 kHz command of the bridge with its measured state. Ground
+//! truth (true hand, flange) goes out for the recorder and the metrics. With a rendered camera
+//! (`camera.source = "rendered"`) the cell publishes frames instead ([`crate::sim_frames`]) and
+//! the perception process detects the marker in them.
+//!
+//! The scenario clock starts with the first command that carries a planner setpoint (the whole
+//! pipeline is up), so the hand arrives when the robot is moving, as in `hrc sim`. The process
+//! ends by itself (exit 0) once every pass is done, the robot settled on the goal and the hand
+//! has left, or at the scenario's `max_duration_s`.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use iceoryx2::prelude::*;
+use msgs::clock::{now_ns, ns_to_s};
+use msgs::ipc::{Ipc, Svc};
+use msgs::{GroundTruth, Header, MarkerObservation, RobotState, Stage, command_flags, topics};
+use nalgebra::Vector3;
+use planner::Planner;
+use robot_bridge::{Backend, Measured};
+use serde::Deserialize;
+use sim_robot::camera::{CameraSource, SimCamera};
+use sim_robot::{PandaConfig, SimBackend};
+
+use crate::common::Common;
+use crate::sim_frames;
+
+/// `[sim_robot]` process settings.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimCellConfig {
+    /// Seed override (the scenario's seed without it).
+    pub seed: Option<u64>,
+    /// Seconds the robot must rest on the goal before the run counts as finished.
+    pub settle_s: f64,
+    /// Real-time settings.
+    pub rt: msgs::rt::RtConfig,
+}
+
+impl Default for SimCellConfig {
+    fn default() -> Self {
+        Self {
+            seed: None,
+            settle_s: 0.5,
+            rt: Default::default(),
+        }
+    }
+}
+
+fn state_msg(m: &Measured, errors: u64, error: bool) -> RobotState {
+    RobotState {
+        header: Header::new(0),
+        o_t_ee: panda::to_matrix(&m.pose),
+        q: m.q,
+        cycle: m.cycle,
+        robot_errors: errors,
+        error: error as u32,
+        speed_scale: 1.0,
+        ..Default::default()
+    }
+}
+
+/// Run the simulated cell until it finishes or a termination signal arrives.
+pub fn run(common: &Common) -> Result<()> {
+    let cfg: SimCellConfig = common.config()?;
+    crate::common::apply_rt(&cfg.rt)?;
+    let (sc, dir) = common.scenario()?;
+    let hand = sc.hand_trajectory(&dir).map_err(anyhow::Error::msg)?;
+    let seed = cfg.seed.unwrap_or(sc.seed);
+    let rendered = sc.camera.source == CameraSource::Rendered;
+    // The marker camera runs in the loop; the rendered one in its own thread.
+    let mut camera = SimCamera::new(sc.camera, seed);
+    let clock = Arc::new(sim_frames::Clock::default());
+    let frames = if rendered {
+        Some(sim_frames::spawn(
+            common.prefix.clone(),
+            &sc,
+            hand.clone(),
+            seed,
+            clock.clone(),
+        )?)
+    } else {
+        None
+    };
+    let first = Planner::new(sc.planner.clone(), sc.task.clone())?
+        .last()
+        .position;
+    let mut robot = SimBackend::new(PandaConfig::resting_at(&first)?);
+    let ipc = Ipc::new("sim_robot", &common.prefix)?;
+    let commands = ipc.subscriber(topics::COMMAND, 64, true)?;
+    let setpoints = ipc.subscriber(topics::SETPOINT, 1, false)?;
+    let mut feedback = ipc.publisher(topics::FEEDBACK)?;
+    let mut markers = ipc.publisher(topics::MARKERS)?;
+    let mut truth = ipc.publisher(topics::GROUND_TRUTH)?;
+    let waitset = WaitSetBuilder::new()
+        .create::<Svc>()
+        .context("creating the WaitSet")?;
+    let listener = commands.listener().context("command listener")?;
+    let on_command = waitset
+        .attach_notification(listener)
+        .context("attaching the command listener")?;
+    let _tick = waitset
+        .attach_interval(Duration::from_millis(1))
+        .context("attaching the 1 ms interval")?;
+    let mut meas = robot.read()?;
+    let mut errors = 0u64;
+    let mut in_error = false;
+    let mut t0: Option<u64> = None;
+    let mut done_at: Option<f64> = None;
+    let mut goal = None::<Vector3<f64>>;
+    let mut done = false;
+    let hand_end = hand.window().map_or(0.0, |w| w.1);
+    feedback.send(state_msg(&meas, errors, in_error))?;
+    tracing::info!(
+        scenario = sc.name,
+        "simulated cell up, waiting for the bridge"
+    );
+    let step = |woke_on_command: bool| -> Result<bool> {
+        let now = now_ns();
+        if woke_on_command {
+            commands.clear_events();
+        }
+        let mut any = false;
+        while let Some(cmd) = commands.receive()? {
+            any = true;
+            if cmd.flags & command_flags::RECOVER != 0 && in_error {
+                robot.recover()?;
+                in_error = false;
+                meas = robot.read()?;
+            }
+            if t0.is_none() && cmd.header.at(Stage::PlannerOut).is_some() {
+                t0 = Some(now);
+                clock.start_ns.store(now, Ordering::Release);
+                tracing::info!("first planner setpoint reached the robot: scenario clock started");
+            }
+            if !in_error {
+                match robot.write(&cmd.o_t_ee) {
+                    Ok(m) => meas = m,
+                    Err(e) => {
+                        errors += 1;
+                        in_error = true;
+                        tracing::warn!("simulated Panda: {e}");
+                    }
+                }
+            }
+            let mut st = state_msg(&meas, errors, in_error);
+            st.header.inherit(&cmd.header);
+            st.cycle = cmd.cycle;
+            feedback.send(st)?;
+        }
+        if !any && t0.is_none() {
+            // Until the bridge runs, keep the start state available.
+            feedback.send(state_msg(&meas, errors, in_error))?;
+        }
+        let Some(start) = t0 else { return Ok(true) };
+        let t = ns_to_s(now.saturating_sub(start));
+        // The marker camera runs here; the rendered one publishes frames from its thread.
+        while !rendered && let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
+            let mut h = Header::new(0);
+            h.stamp(
+                Stage::Capture,
+                start + msgs::clock::s_to_ns(d.obs.capture_time),
+            );
+            h.stamp(Stage::CameraOut, now_ns());
+            let seq = markers.next_seq();
+            h.source_seq = seq;
+            markers.send(MarkerObservation {
+                header: h,
+                position_cam: d.obs.position_cam.into(),
+                marker_id: 0,
+                reserved: 0,
+            })?;
+        }
+        if let Some(sp) = setpoints.latest()? {
+            done = sp.done != 0;
+            goal = Some(Vector3::from(sp.position));
+        }
+        let ee = meas.pose.translation.vector;
+        if done && done_at.is_none() && goal.is_some_and(|g| (ee - g).norm() < 5e-3) {
+            done_at = Some(t);
+        }
+        let finished = done_at.is_some_and(|d| t - d > cfg.settle_s) && t > hand_end;
+        if any || finished {
+            let h_now = hand.at(t);
+            let mut header = Header::new(0);
+            header.stamp(Stage::Capture, now);
+            truth.send(GroundTruth {
+                header,
+                scenario_time_s: t,
+                hand: h_now.map_or([0.0; 3], Into::into),
+                ee: ee.into(),
+                hand_present: h_now.is_some() as u32,
+                hand_done: (t > hand_end) as u32,
+                finished: finished as u32,
+                reserved: 0,
+            })?;
+        }
+        if finished {
+            tracing::info!(
+                t,
+                "every pass done and the robot settled: the run is finished"
+            );
+            return Ok(false);
+        }
+        if t > sc.max_duration_s {
+            tracing::warn!(
+                t,
+                "scenario max_duration_s reached before the task finished"
+            );
+            return Ok(false);
+        }
+        Ok(true)
+    };
+    let r = crate::common::drive(&waitset, &on_command, step);
+    clock.stop.store(true, Ordering::Relaxed);
+    if let Some(th) = frames {
+        match th.join() {
+            Ok(Ok(n)) => tracing::info!(frames = n, "camera thread stopped"),
+            Ok(Err(e)) => tracing::error!("camera thread: {e:#}"),
+            Err(_) => tracing::error!("camera thread panicked"),
+        }
+    }
+    let r = r?;
+    tracing::info!(?r, "simulated cell stopped");
+    Ok(())
+}

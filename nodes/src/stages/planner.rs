@@ -1,0 +1,195 @@
+//! The planner stage, as `hrc sim` steps it in lockstep and the planner process runs it: from
+//! the newest obstacle estimate (or none, when perception is silent) and the robot's feedback
+//! to a setpoint, with one set of rules for both, so the two agree.
+//!
+//! * **What counts as the hand:** a valid or coasting track; a lost track for `lost_hold_s`
+//!   (a hand that vanished near the robot is not "no hand").
+//! * **A silent obstacle stream:** no estimate received for `stale_after_s` makes the stage
+//!   *cautious*: it keeps the last hand it knew and holds the phase (alpha capped at 0) until
+//!   estimates return.
+//! * **The bridge's verdict** ([`speed_cap`]): tracking, the separation monitor's speed scale
+//!   caps alpha; a stale obstacle stream or a protective stop holds the phase (the robot stops,
+//!   so the path must not run away from it); a stale *setpoint* stream does not — the bridge is
+//!   waiting for this stage (start-up, or a restarted planner).
+
+use anyhow::Result;
+use nalgebra::Vector3;
+use perception::{ObstacleEstimate, TrackStatus};
+use planner::{ObstaclePoint, Planner, RobotInput};
+use robot_bridge::{BridgeOutput, Mode};
+
+use super::controllers::{self, Controller, Output};
+
+/// What the planner stage hears from the robot side: the measured flange position and the
+/// bridge's mode and speed scale of the same cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotFeedback {
+    /// Measured flange position (m).
+    pub ee: Vector3<f64>,
+    /// The bridge's mode.
+    pub mode: Mode,
+    /// The bridge's speed scale (the separation monitor's, 1 without it).
+    pub speed_scale: f64,
+}
+
+impl RobotFeedback {
+    /// The feedback of a bridge cycle whose robot measured its flange at `ee`.
+    pub fn from_bridge(out: &BridgeOutput, ee: Vector3<f64>) -> Self {
+        Self {
+            ee,
+            mode: out.mode,
+            speed_scale: out.ssm.map_or(1.0, |v| v.speed_scale),
+        }
+    }
+}
+
+/// The cap the bridge's verdict puts on alpha (see the module docs).
+pub fn speed_cap(mode: Mode, speed_scale: f64) -> f64 {
+    match mode {
+        Mode::Tracking => speed_scale,
+        Mode::StaleSetpoint => 1.0,
+        Mode::StaleObstacle | Mode::ProtectiveStop => 0.0,
+    }
+}
+
+/// Rules of the stage (both in seconds).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageRules {
+    /// No estimate received for this long: cautious.
+    pub stale_after_s: f64,
+    /// A lost track is still avoided for this long.
+    pub lost_hold_s: f64,
+}
+
+impl Default for StageRules {
+    fn default() -> Self {
+        Self {
+            stale_after_s: 0.1,
+            lost_hold_s: 1.0,
+        }
+    }
+}
+
+/// The planner stage.
+#[derive(Debug)]
+pub struct PlannerStage {
+    /// The controller.
+    pub controller: Controller,
+    /// The planner (its state also serves the baselines' nominal path).
+    pub planner: Planner,
+    rules: StageRules,
+    baseline: controllers::State,
+    obstacles: Vec<ObstaclePoint>,
+    newest: Option<(ObstacleEstimate, f64)>,
+    lost_since: Option<f64>,
+    last_valid: Option<ObstacleEstimate>,
+    cautious: bool,
+}
+
+fn finite(e: &ObstacleEstimate) -> bool {
+    e.mean.iter().all(|v| v.is_finite()) && e.cov.iter().all(|v| v.is_finite())
+}
+
+fn points(est: &ObstacleEstimate, out: &mut Vec<ObstaclePoint>) {
+    out.clear();
+    out.push(ObstaclePoint {
+        mean: est.mean,
+        cov: est.cov,
+    });
+    for p in est.predictions() {
+        out.push(ObstaclePoint {
+            mean: p.mean,
+            cov: p.cov,
+        });
+    }
+}
+
+impl PlannerStage {
+    /// A stage around `planner`.
+    pub fn new(controller: Controller, planner: Planner, rules: StageRules) -> Self {
+        let cap = planner.config().max_obstacle_points;
+        Self {
+            controller,
+            planner,
+            rules,
+            baseline: controllers::State::default(),
+            obstacles: Vec::with_capacity(cap),
+            newest: None,
+            lost_since: None,
+            last_valid: None,
+            cautious: false,
+        }
+    }
+
+    /// A new estimate, received at `received` (s).
+    pub fn estimate(&mut self, est: &ObstacleEstimate, received: f64) {
+        self.newest = Some((*est, received));
+    }
+
+    /// True while the obstacle stream is silent (set by the last [`Self::step`]).
+    pub fn cautious(&self) -> bool {
+        self.cautious
+    }
+
+    /// One step at `now` (s) over `dt` (s) with the robot's feedback (`None` before the first).
+    pub fn step(&mut self, now: f64, robot: Option<&RobotFeedback>, dt: f64) -> Result<Output> {
+        let fresh = self
+            .newest
+            .filter(|(_, rx)| now - rx <= self.rules.stale_after_s)
+            .map(|(e, _)| e);
+        self.cautious = fresh.is_none();
+        let mut bridge_cap = robot.map_or(1.0, |r| speed_cap(r.mode, r.speed_scale));
+        let usable = match fresh {
+            None => {
+                bridge_cap = 0.0;
+                self.last_valid
+            }
+            Some(e) => match e.status {
+                TrackStatus::Valid | TrackStatus::Coasting => {
+                    self.lost_since = None;
+                    self.last_valid = Some(e);
+                    Some(e)
+                }
+                TrackStatus::Lost => {
+                    let since = *self.lost_since.get_or_insert(now);
+                    if now - since < self.rules.lost_hold_s {
+                        self.last_valid
+                    } else {
+                        None
+                    }
+                }
+                TrackStatus::NoTrack => None,
+            },
+        };
+        let usable = usable.filter(finite);
+        match &usable {
+            Some(e) => points(e, &mut self.obstacles),
+            None => self.obstacles.clear(),
+        }
+        controllers::step(
+            self.controller,
+            &mut self.planner,
+            &mut self.baseline,
+            &self.obstacles,
+            usable.as_ref(),
+            &RobotInput {
+                ee_position: robot.map(|r| r.ee),
+            },
+            dt,
+            bridge_cap,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bridge_verdict_caps_alpha_by_one_rule() {
+        assert_eq!(speed_cap(Mode::Tracking, 0.4), 0.4);
+        assert_eq!(speed_cap(Mode::StaleSetpoint, 0.4), 1.0);
+        assert_eq!(speed_cap(Mode::StaleObstacle, 1.0), 0.0);
+        assert_eq!(speed_cap(Mode::ProtectiveStop, 1.0), 0.0);
+    }
+}

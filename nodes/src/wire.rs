@@ -1,0 +1,130 @@
+//! Between the stage types and the wire: the tracker's estimate to and from its `msgs`
+//! payload, and the bridge's mode to and from its code. Both directions live here so that the
+//! lockstep simulation and the processes hand the stages the same values.
+
+use msgs::{Header, bridge_mode, track_status};
+use nalgebra::{Matrix3, Vector3};
+use perception::{ObstacleEstimate, TrackStatus};
+use robot_bridge::Mode;
+
+/// The tracker's estimate as a payload.
+pub fn estimate_to_msg(e: &ObstacleEstimate) -> msgs::ObstacleEstimate {
+    let mut m = msgs::ObstacleEstimate {
+        header: Header::new(0),
+        time_s: e.time,
+        age_s: e.age_s,
+        mean: e.mean.into(),
+        velocity: e.velocity.into(),
+        status: match e.status {
+            TrackStatus::NoTrack => track_status::NO_TRACK,
+            TrackStatus::Valid => track_status::VALID,
+            TrackStatus::Coasting => track_status::COASTING,
+            TrackStatus::Lost => track_status::LOST,
+        },
+        ..Default::default()
+    };
+    m.cov.copy_from_slice(e.cov.transpose().as_slice());
+    let preds = e.predictions();
+    let n = preds.len().min(msgs::MAX_PREDICTIONS);
+    for (i, p) in preds[..n].iter().enumerate() {
+        m.horizon_s[i] = p.horizon_s;
+        m.pred_mean[i] = p.mean.into();
+        m.pred_cov[i].copy_from_slice(p.cov.transpose().as_slice());
+    }
+    m.n_predictions = n as u32;
+    m
+}
+
+/// A payload as the tracker's estimate type (what the planner stage takes).
+pub fn estimate_from_msg(m: &msgs::ObstacleEstimate) -> ObstacleEstimate {
+    let empty = perception::Prediction {
+        horizon_s: 0.0,
+        mean: Vector3::zeros(),
+        cov: Matrix3::zeros(),
+    };
+    let mut e = ObstacleEstimate {
+        status: TrackStatus::NoTrack,
+        time: m.time_s,
+        age_s: m.age_s,
+        mean: Vector3::zeros(),
+        cov: Matrix3::identity(),
+        velocity: Vector3::zeros(),
+        predictions: [empty; perception::tracker::MAX_HORIZONS],
+        n_predictions: 0,
+    };
+    e.status = match m.status {
+        track_status::VALID => TrackStatus::Valid,
+        track_status::COASTING => TrackStatus::Coasting,
+        track_status::LOST => TrackStatus::Lost,
+        _ => TrackStatus::NoTrack,
+    };
+    e.age_s = m.age_s;
+    e.mean = Vector3::from(m.mean);
+    e.cov = Matrix3::from_row_slice(&m.cov);
+    e.velocity = Vector3::from(m.velocity);
+    let n = (m.n_predictions as usize)
+        .min(msgs::MAX_PREDICTIONS)
+        .min(e.predictions.len());
+    for i in 0..n {
+        e.predictions[i].horizon_s = m.horizon_s[i];
+        e.predictions[i].mean = Vector3::from(m.pred_mean[i]);
+        e.predictions[i].cov = Matrix3::from_row_slice(&m.pred_cov[i]);
+    }
+    e.n_predictions = n;
+    e
+}
+
+/// The bridge's mode as its `msgs` code.
+pub fn mode_code(m: Mode) -> u32 {
+    match m {
+        Mode::Tracking => bridge_mode::TRACKING,
+        Mode::StaleSetpoint => bridge_mode::STALE_SETPOINT,
+        Mode::StaleObstacle => bridge_mode::STALE_OBSTACLE,
+        Mode::ProtectiveStop => bridge_mode::PROTECTIVE_STOP,
+    }
+}
+
+/// A `msgs` mode code as the bridge's mode; an unknown code is read as a protective stop (the
+/// most cautious reading).
+pub fn mode_from_code(code: u32) -> Mode {
+    match code {
+        bridge_mode::TRACKING => Mode::Tracking,
+        bridge_mode::STALE_SETPOINT => Mode::StaleSetpoint,
+        bridge_mode::STALE_OBSTACLE => Mode::StaleObstacle,
+        _ => Mode::ProtectiveStop,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn estimates_and_modes_survive_the_round_trip() {
+        let mut e = estimate_from_msg(&msgs::ObstacleEstimate::default());
+        e.status = TrackStatus::Coasting;
+        e.mean = Vector3::new(0.1, 0.2, 0.3);
+        e.cov = Matrix3::new(1.0, 0.1, 0.2, 0.1, 2.0, 0.3, 0.2, 0.3, 3.0);
+        e.velocity = Vector3::new(-0.5, 0.25, 1.0);
+        e.n_predictions = 2;
+        e.predictions[1].horizon_s = 0.1;
+        e.predictions[1].mean = Vector3::new(0.4, 0.5, 0.6);
+        e.predictions[1].cov = Matrix3::identity() * 2.0;
+        let e2 = estimate_from_msg(&estimate_to_msg(&e));
+        assert_eq!(e2.status, e.status);
+        assert_eq!(e2.mean, e.mean);
+        assert_eq!(e2.cov, e.cov);
+        assert_eq!(e2.velocity, e.velocity);
+        assert_eq!(e2.n_predictions, 2);
+        assert_eq!(e2.predictions[1], e.predictions[1]);
+        for m in [
+            Mode::Tracking,
+            Mode::StaleSetpoint,
+            Mode::StaleObstacle,
+            Mode::ProtectiveStop,
+        ] {
+            assert_eq!(mode_from_code(mode_code(m)), m);
+        }
+        assert_eq!(mode_from_code(99), Mode::ProtectiveStop);
+    }
+}

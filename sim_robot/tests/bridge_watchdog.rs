@@ -1,0 +1,242 @@
+//! Watchdog: stale setpoints or a stale obstacle stream bring the robot to a controlled stop
+//! within the limits, in the time and distance the limits allow, and motion resumes smoothly
+//! when fresh data returns. Plus: the bridge cycle allocates nothing.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use nalgebra::Vector3;
+use robot_bridge::{Backend, Bridge, BridgeConfig, Limits, Mode, ObstacleIn, SetpointIn};
+use sim_robot::{PandaConfig, SimBackend};
+
+struct Counting;
+thread_local! {
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+// SAFETY: defers to the system allocator; only counts calls made on this thread.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        COUNT.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        COUNT.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+const DT: f64 = 1e-3;
+
+/// Drive at constant velocity `v` along y through the middle of the workspace; then cut the
+/// chosen stream and measure the stop.
+fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64) {
+    let mut robot = SimBackend::new(PandaConfig::default());
+    let start = robot.read().unwrap().pose;
+    let mut bridge = Bridge::new(BridgeConfig::default(), &start).unwrap();
+    let lim = bridge.config().limits;
+    // Go to the start of the line first.
+    let a = Vector3::new(0.45, -0.3, 0.3);
+    let mut t = 0.0;
+    for _ in 0..3000 {
+        t += DT;
+        let out = *bridge.cycle(
+            t,
+            Some(&SetpointIn {
+                stamp: t,
+                position: a,
+                velocity: Vector3::zeros(),
+            }),
+            Some(&ObstacleIn {
+                stamp: t,
+                hand: None,
+            }),
+            DT,
+        );
+        robot.write(&out.o_t_ee).unwrap();
+    }
+    let v = Vector3::new(0.0, 0.25, 0.0);
+    let mut sp = a;
+    for _ in 0..2000 {
+        t += DT;
+        sp += v * DT;
+        let out = *bridge.cycle(
+            t,
+            Some(&SetpointIn {
+                stamp: t,
+                position: sp,
+                velocity: v,
+            }),
+            Some(&ObstacleIn {
+                stamp: t,
+                hand: None,
+            }),
+            DT,
+        );
+        robot.write(&out.o_t_ee).unwrap();
+    }
+    let v0 = bridge.last().motion.v.norm();
+    assert!((v0 - 0.25).abs() < 0.005, "cruising at {v0}");
+    let mut fired = None;
+    let mut last = bridge.last().motion;
+    for k in 0..3000 {
+        t += DT;
+        let spi = (!cut_setpoints).then(|| {
+            sp += v * DT;
+            SetpointIn {
+                stamp: t,
+                position: sp,
+                velocity: v,
+            }
+        });
+        let obs = cut_setpoints.then_some(ObstacleIn {
+            stamp: t,
+            hand: None,
+        });
+        let out = *bridge.cycle(t, spi.as_ref(), obs.as_ref(), DT);
+        robot
+            .write(&out.o_t_ee)
+            .expect("the stop stays within the robot's limits");
+        let m = out.motion;
+        assert!(m.v.norm() <= lim.v_max * (1.0 + 1e-6) && m.a.norm() <= lim.a_max * (1.0 + 1e-9));
+        assert!((m.a - last.a).norm() / DT <= lim.j_max * (1.0 + 1e-9));
+        last = m;
+        if fired.is_none() && out.mode != Mode::Tracking {
+            fired = Some((k, m.p));
+        }
+        if let Some((k0, p0)) = fired
+            && m.v.norm() == 0.0
+        {
+            return (v0, (k - k0) as f64 * DT, (m.p - p0).norm());
+        }
+    }
+    panic!("never stopped");
+}
+
+#[test]
+fn stale_streams_stop_the_robot_within_what_the_limits_allow() {
+    let lim = Limits::BRIDGE_DEFAULT;
+    for cut_setpoints in [true, false] {
+        let (v0, time, dist) = stop_after_cut(cut_setpoints);
+        // Braking at a_max with jerk-limited ramps: v/a + a/j, and v²/(2a) + v a/j.
+        let t_bound = v0 / lim.a_max + lim.a_max / lim.j_max + 0.01;
+        let d_bound = v0 * v0 / (2.0 * lim.a_max) + v0 * lim.a_max / lim.j_max + 0.002;
+        assert!(time <= t_bound, "stop took {time} s > {t_bound} s");
+        assert!(dist <= d_bound, "stop took {dist} m > {d_bound} m");
+    }
+}
+
+#[test]
+fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
+    let mut robot = SimBackend::new(PandaConfig::default());
+    let start = robot.read().unwrap().pose;
+    let mut bridge = Bridge::new(BridgeConfig::default(), &start).unwrap();
+    let target = Vector3::new(0.45, 0.1, 0.3);
+    let mut t = 0.0;
+    let before = COUNT.with(|c| c.get());
+    let mut modes = [0u32; 2];
+    for k in 0..6000 {
+        t += DT;
+        // Setpoints missing between 1 s and 1.5 s; obstacle missing between 3 s and 4 s.
+        let sp = (!(1000..1500).contains(&k)).then_some(SetpointIn {
+            stamp: t,
+            position: target,
+            velocity: Vector3::zeros(),
+        });
+        let obs = (!(3000..4000).contains(&k)).then_some(ObstacleIn {
+            stamp: t,
+            hand: None,
+        });
+        let out = bridge.cycle(t, sp.as_ref(), obs.as_ref(), DT);
+        modes[(out.mode == Mode::Tracking) as usize] += 1;
+        let o = out.o_t_ee;
+        robot.write(&o).unwrap();
+    }
+    let allocations = COUNT.with(|c| c.get()) - before;
+    assert_eq!(
+        allocations, 0,
+        "bridge cycle + simulated Panda allocated {allocations} times"
+    );
+    assert!(modes[0] > 400 && modes[1] > 4000, "{modes:?}");
+    assert_eq!(bridge.counters().watchdog_stops, 2); // the setpoint gap and the obstacle gap
+    assert!(
+        (bridge.last().motion.p - target).norm() < 1e-6,
+        "resumed and arrived"
+    );
+}
+
+#[test]
+fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
+    let mut robot = SimBackend::new(PandaConfig::default());
+    let start = robot.read().unwrap().pose;
+    let cfg = BridgeConfig {
+        filter: robot_bridge::FilterKind::Ruckig,
+        ..BridgeConfig::default()
+    };
+    let mut bridge = Bridge::new(cfg, &start).unwrap();
+    let lim = cfg.limits;
+    let mut t = 0.0;
+    let mut last = bridge.last().motion;
+    let mut sp = Vector3::new(0.45, -0.3, 0.3);
+    let v = Vector3::new(0.0, 0.25, 0.0);
+    let mut allocations = 0;
+    for k in 0..8000 {
+        t += DT;
+        if k == 100 {
+            allocations = COUNT.with(|c| c.get());
+        }
+        if k > 3000 {
+            sp = (sp + v * DT).zip_map(&Vector3::new(0.6, 0.3, 0.5), f64::min);
+        }
+        // Setpoints stop for 0.3 s in the middle of the line.
+        let spi = (!(4000..4300).contains(&k)).then_some(SetpointIn {
+            stamp: t,
+            position: sp,
+            velocity: if k > 3000 { v } else { Vector3::zeros() },
+        });
+        let out = *bridge.cycle(
+            t,
+            spi.as_ref(),
+            Some(&ObstacleIn {
+                stamp: t,
+                hand: None,
+            }),
+            DT,
+        );
+        if let Err(e) = robot.write(&out.o_t_ee) {
+            panic!(
+                "k {k}: {e}: {:?} last {:?} q {:?}",
+                out.motion,
+                last,
+                robot.panda().state().dq
+            );
+        }
+        let m = out.motion;
+        assert!(m.v.norm() <= lim.v_max * (1.0 + 1e-6), "{}", m.v.norm());
+        assert!(m.a.norm() <= lim.a_max * (1.0 + 1e-6), "{}", m.a.norm());
+        assert!(
+            (m.a - last.a).norm() / DT <= lim.j_max * (1.0 + 1e-3),
+            "{}",
+            (m.a - last.a).norm() / DT
+        );
+        if (4100..4300).contains(&k) {
+            assert!(out.mode != Mode::Tracking);
+        }
+        last = m;
+    }
+    let allocations = COUNT.with(|c| c.get()) - allocations;
+    assert_eq!(
+        allocations, 0,
+        "Ruckig cycles allocated {allocations} times"
+    );
+    assert_eq!(bridge.ruckig_fallbacks(), 0);
+    assert!(
+        (bridge.last().motion.p - sp).norm() < 1e-3,
+        "{:?} vs {sp:?}",
+        bridge.last().motion.p
+    );
+}
