@@ -17,10 +17,51 @@
 //! `phi(D_M)` of the last component as the "advance" probability of the absorbing last state
 //! (otherwise nothing could slow the robot on the final stretch to the goal).
 
+use nalgebra::{Matrix3, Vector3};
+
+use crate::gmm::Component;
+use crate::stats::mahalanobis_sq_spd;
+
 /// The shifted sigmoid `phi(D) = 1 / (1 + exp(−slope (D − gamma)))` of eq. (8).
 #[inline]
 pub fn phi(d: f64, gamma: f64, slope: f64) -> f64 {
     1.0 / (1.0 + (-slope * (d - gamma)).exp())
+}
+
+/// Eq. (8) for every component: `a_{i,i+1} = phi(D_M(mu_obs; mu_i, Sigma_i + Sigma_obs))` with
+/// the worst (nearest) of the obstacle points `(mean, cov)`, 1 when there is none.
+pub fn transition_probabilities<'a>(
+    components: &[Component],
+    obstacles: impl Iterator<Item = (&'a Vector3<f64>, &'a Matrix3<f64>)> + Clone,
+    gamma: f64,
+    slope: f64,
+    out: &mut [f64],
+) {
+    for (a, c) in out.iter_mut().zip(components) {
+        // phi is increasing in D: the worst point is the nearest one.
+        let mut d2_min = f64::INFINITY;
+        for (mean, cov) in obstacles.clone() {
+            d2_min = d2_min.min(mahalanobis_sq_spd(&(mean - c.mean), &(c.cov + cov)));
+        }
+        *a = if d2_min.is_finite() {
+            phi(d2_min.sqrt(), gamma, slope)
+        } else {
+            1.0
+        };
+    }
+}
+
+/// Eq. (9): the speed scale `alpha_hat = a_{k,k+1}` of the robot's state `k` (travel order),
+/// taken as the worst over `k` and the next `lookahead` states, and exactly 0 below
+/// `stop_below` (the sigmoid never reaches zero).
+pub fn speed_scale(advance: &[f64], state: usize, lookahead: usize, stop_below: f64) -> f64 {
+    let last = (state + lookahead).min(advance.len() - 1);
+    let alpha_hat = advance[state..=last].iter().copied().fold(1.0f64, f64::min);
+    if alpha_hat < stop_below {
+        0.0
+    } else {
+        alpha_hat
+    }
 }
 
 /// A left–right HMM over `n` states with a forward filter (belief only moves forward).
@@ -162,6 +203,38 @@ mod tests {
         assert!(phi(0.0, 10.0, 1.0) < 5e-5);
         assert!(phi(20.0, 10.0, 1.0) > 0.9999);
         assert!((phi(5.0, 10.0, 1.0) - 0.006_692_850_924_284_856).abs() < 1e-15);
+    }
+
+    #[test]
+    fn eq_8_takes_the_nearest_obstacle_point_and_is_one_without_any() {
+        let comp = |x: f64| Component {
+            mean: Vector3::new(x, 0.0, 0.0),
+            tangent: Vector3::x(),
+            cov: Matrix3::identity() * 1e-4,
+            cov_inv: Matrix3::identity() * 1e4,
+        };
+        let comps = [comp(0.0), comp(1.0)];
+        let mut out = [0.0; 2];
+        transition_probabilities(&comps, std::iter::empty(), 10.0, 1.0, &mut out);
+        assert_eq!(out, [1.0, 1.0]);
+        let (near, far) = (Vector3::new(0.0, 0.1, 0.0), Vector3::new(0.0, 0.5, 0.0));
+        let cov = Matrix3::identity() * 1e-4;
+        let pts = [(&far, &cov), (&near, &cov)];
+        transition_probabilities(&comps, pts.iter().copied(), 10.0, 1.0, &mut out);
+        // Component 0: 0.1 m over sqrt(2e-4) is D = 7.07; the far point alone would give 35.
+        let d = 0.1 / (2e-4f64).sqrt();
+        assert!((out[0] - phi(d, 10.0, 1.0)).abs() < 1e-15);
+        assert!(out[1] > 0.999_999);
+    }
+
+    #[test]
+    fn eq_9_takes_the_worst_over_the_lookahead_and_stops_below_the_threshold() {
+        let a = [1.0, 0.9, 0.3, 0.8, 0.005];
+        assert_eq!(speed_scale(&a, 0, 0, 0.01), 1.0);
+        assert_eq!(speed_scale(&a, 0, 1, 0.01), 0.9);
+        assert_eq!(speed_scale(&a, 1, 2, 0.01), 0.3);
+        assert_eq!(speed_scale(&a, 3, 5, 0.01), 0.0, "0.005 is a full stop");
+        assert_eq!(speed_scale(&a, 4, 0, 0.001), 0.005);
     }
 
     #[test]

@@ -8,9 +8,11 @@
 //! 6. Transition probabilities from the obstacle points ahead of the robot (eq. 8); obstacle
 //!    points behind the robot are ignored, so a passed hand never slows it.
 //! 7. `alpha_hat` = worst advance probability over the robot's state and the lookahead (eq. 9),
-//!    below `alpha_stop_below` a full stop, blended by `xi` (eq. 10b), and rate limited.
+//!    below `alpha_stop_below` a full stop; blended by `xi` (eq. 10b), and rate limited.
 //! 8. Advance the phase (eq. 9) and evaluate the deformed, time-scaled curve: position,
 //!    velocity and acceleration including the motion of the control points themselves.
+//!
+//! [`Planner::step_capped`] is that list, one named method per equation.
 //!
 //! [`Planner::step`] works on buffers sized at construction and allocates nothing.
 
@@ -23,11 +25,11 @@ use crate::bspline::{Basis, ORDER};
 use crate::config::{PlannerConfig, StateSource};
 use crate::dynamics::{ControlPointDynamics, MassSpringDamper};
 use crate::gmm::PathGmm;
-use crate::hmm::{LeftRightHmm, phi};
+use crate::hmm::{LeftRightHmm, speed_scale, transition_probabilities};
 use crate::repulsion::RepulsionSource;
-use crate::stats::{is_spd_semi, mahalanobis_sq_spd, spd_inverse};
+use crate::stats::{is_spd_semi, spd_inverse};
 use crate::task::TaskConfig;
-use crate::timing::{Direction, Phase};
+use crate::timing::{Direction, Phase, PhaseRates};
 use crate::xi::{blend_alpha, stiffness_scale};
 
 /// One obstacle point: the estimate `N(mean, cov)` now or predicted ahead.
@@ -309,10 +311,24 @@ impl Planner {
             return Err(PlannerError::InvalidAlphaCap { cap: alpha_cap });
         }
         self.validate_inputs(obstacles, robot, dt)?;
-        let n = self.nominal.len();
-        let hand = self.hand_cov();
+        self.repel(obstacles); // eq. (5)
+        self.move_control_points(dt); // eq. (6), (10a)
+        self.gmm.update(&self.displaced); // eq. (7)
+        let u_robot = self.locate_robot(robot); // eq. (3)
+        let behind = self.transitions(obstacles, u_robot); // eq. (8)
+        let k_robot = self.hmm.state();
+        let alpha_hat = self.speed_scale(); // eq. (9)
+        let alpha_dot = self.blend_alpha(alpha_hat, alpha_cap, dt); // eq. (10b)
+        let phase = self.advance_phase(alpha_dot, dt); // eq. (9)
+        self.output(phase, k_robot, alpha_hat, behind, dt); // eq. (1)–(2), deformed curve
+        self.out.compute_ns = t0.elapsed().as_nanos() as u64;
+        Ok(&self.out)
+    }
 
-        // Eq. (5): repulsion from the worst obstacle point.
+    /// Eq. (5): the repulsive force on every displaced control point from the worst obstacle
+    /// point, `Sigma_obs` being the estimate's covariance plus the hand extent.
+    fn repel(&mut self, obstacles: &[ObstaclePoint]) {
+        let hand = self.hand_cov();
         self.sources.clear();
         for o in obstacles {
             // PSD plus the hand extent is SPD; with a zero extent and a singular estimate fall
@@ -328,8 +344,10 @@ impl Planner {
         for (f, x) in self.forces.iter_mut().zip(&self.displaced) {
             *f = self.cfg.repulsion.force(x, &self.sources);
         }
+    }
 
-        // Eq. (6), (10a): control-point dynamics.
+    /// Eq. (6), (10a): the control points' dynamics under the forces, `p^(i) = p_i + d_i`.
+    fn move_control_points(&mut self, dt: f64) {
         self.dynamics.step(&self.forces, dt);
         for ((p, nom), st) in self
             .displaced
@@ -339,11 +357,12 @@ impl Planner {
         {
             *p = nom + st.d;
         }
+    }
 
-        // Eq. (7): components on the displaced curve.
-        self.gmm.update(&self.displaced);
-
-        // Eq. (3): the robot's state in travel order.
+    /// Eq. (3): the robot's state in the left–right HMM, in travel order, from its phase or by
+    /// forward filtering its measured position; returns the robot's progress `u`.
+    fn locate_robot(&mut self, robot: &RobotInput) -> f64 {
+        let n = self.nominal.len();
         let u_robot = self.phase.rates(self.alpha, 0.0).u;
         match self.cfg.state_source {
             StateSource::Phase => {
@@ -368,9 +387,14 @@ impl Planner {
                     .filter(&self.log_emission, self.cfg.filter_advance_prob);
             }
         }
-        let k_robot = self.hmm.state();
+        u_robot
+    }
 
-        // Eq. (8): transition probabilities from the obstacle points ahead.
+    /// Eq. (8): the transition probabilities from the obstacle points ahead of the robot
+    /// (points behind it are ignored: a passed hand never slows the robot), into the HMM in
+    /// travel order; returns the number of points behind.
+    fn transitions(&mut self, obstacles: &[ObstaclePoint], u_robot: f64) -> u32 {
+        let n = self.nominal.len();
         self.ahead.clear();
         let mut behind = 0u32;
         for o in obstacles {
@@ -383,33 +407,32 @@ impl Planner {
                 });
             }
         }
-        for (a, c) in self.out.transitions.iter_mut().zip(self.gmm.components()) {
-            // phi is increasing in D: the worst point is the nearest one.
-            let mut d2_min = f64::INFINITY;
-            for o in &self.ahead {
-                d2_min = d2_min.min(mahalanobis_sq_spd(&(o.mean - c.mean), &(c.cov + o.cov)));
-            }
-            *a = if d2_min.is_finite() {
-                phi(d2_min.sqrt(), self.cfg.gamma, self.cfg.slope)
-            } else {
-                1.0
-            };
-        }
+        transition_probabilities(
+            self.gmm.components(),
+            self.ahead.iter().map(|o| (&o.mean, &o.cov)),
+            self.cfg.gamma,
+            self.cfg.slope,
+            &mut self.out.transitions,
+        );
         for k in 0..n {
             self.hmm.advance_mut()[k] = self.out.transitions[self.direction.point_of_state(k, n)];
         }
+        behind
+    }
 
-        // Eq. (9), (10b): speed scale, then rate limits.
-        let last_k = (k_robot + self.cfg.lookahead_states).min(n - 1);
-        let alpha_hat = self.hmm.advance()[k_robot..=last_k]
-            .iter()
-            .copied()
-            .fold(1.0f64, f64::min);
-        let alpha_hat = if alpha_hat < self.cfg.alpha_stop_below {
-            0.0
-        } else {
-            alpha_hat
-        };
+    /// Eq. (9): `alpha_hat` from the robot's state and the lookahead.
+    fn speed_scale(&self) -> f64 {
+        speed_scale(
+            self.hmm.advance(),
+            self.hmm.state(),
+            self.cfg.lookahead_states,
+            self.cfg.alpha_stop_below,
+        )
+    }
+
+    /// Eq. (10b) and the rate limits: the new `alpha` from `alpha_hat` and the outer cap;
+    /// returns its rate of change.
+    fn blend_alpha(&mut self, alpha_hat: f64, alpha_cap: f64, dt: f64) -> f64 {
         let target = blend_alpha(alpha_hat, self.cfg.xi).min(alpha_cap.clamp(0.0, 1.0));
         let prev = self.alpha;
         self.alpha = if target < prev {
@@ -417,9 +440,12 @@ impl Planner {
         } else {
             target.min(prev + self.cfg.alpha_rise_per_s * dt)
         };
-        let alpha_dot = (self.alpha - prev) / dt;
+        (self.alpha - prev) / dt
+    }
 
-        // Eq. (9): advance the phase; next pass (reversed) when this one is done.
+    /// Eq. (9): advance the phase at `alpha`; the next pass (reversed) when this one is done.
+    /// Returns the progress and its rates, and whether every pass is done.
+    fn advance_phase(&mut self, alpha_dot: f64, dt: f64) -> (PhaseRates, u32, bool) {
         let done = self.out.done;
         if !done {
             self.phase.advance(self.alpha, dt);
@@ -442,9 +468,21 @@ impl Planner {
             rates.du = 0.0;
             rates.ddu = 0.0;
         }
+        (rates, pass, all_done)
+    }
 
-        // Deformed, time-scaled curve and its time derivatives, including the motion of the
-        // control points: p = Σ P_j β_j(s), ṗ = Σ P_j β_j' ṡ + Σ ḋ_j β_j, and so on.
+    /// The deformed, time-scaled curve and its time derivatives, including the motion of the
+    /// control points: `p = Σ P_j β_j(s)`, `ṗ = Σ P_j β_j' ṡ + Σ ḋ_j β_j`, and so on.
+    fn output(
+        &mut self,
+        phase: (PhaseRates, u32, bool),
+        k_robot: usize,
+        alpha_hat: f64,
+        behind: u32,
+        dt: f64,
+    ) {
+        let (rates, pass, all_done) = phase;
+        let n = self.nominal.len();
         let sign = self.direction.sign();
         let s = self.direction.s_of_u(rates.u);
         let (sd, sdd) = (sign * rates.du, sign * rates.ddu);
@@ -459,7 +497,6 @@ impl Planner {
             v += pj * (b1 * sd) + st.v * b0;
             a += pj * (b2 * sd * sd + b1 * sdd) + st.v * (2.0 * b1 * sd) + st.a * b0;
         }
-
         let out = &mut self.out;
         out.time += dt;
         out.position = p;
@@ -477,7 +514,5 @@ impl Planner {
         }
         out.obstacles_ahead = self.ahead.len() as u32;
         out.obstacles_behind = behind;
-        out.compute_ns = t0.elapsed().as_nanos() as u64;
-        Ok(&self.out)
     }
 }

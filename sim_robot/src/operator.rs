@@ -582,40 +582,50 @@ pub fn read_csv(path: &Path) -> Result<Vec<(f64, Vector3<f64>)>, HandError> {
 
 /// Parse CSV text (see [`read_csv`]); `name` is used in errors.
 pub fn parse_csv(text: &str, name: &str) -> Result<Vec<(f64, Vector3<f64>)>, HandError> {
-    let err = |line: usize, reason: String| HandError::Csv {
+    let err = |line: u64, reason: String| HandError::Csv {
         path: name.to_string(),
-        line,
+        line: line as usize,
         reason,
     };
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let (hl, header) = lines
-        .next()
-        .ok_or_else(|| err(1, "empty file: expected a header t,x,y,z".into()))?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    let idx = |name: &str| cols.iter().position(|c| *c == name);
+    let line_of = |e: &csv::Error| e.position().map_or(1, |p| p.line());
+    let mut rd = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    let header = rd
+        .headers()
+        .map_err(|e| err(line_of(&e), e.to_string()))?
+        .clone();
+    let hl = header.position().map_or(1, |p| p.line());
+    if header.is_empty() {
+        return Err(err(1, "empty file: expected a header t,x,y,z".into()));
+    }
+    let idx = |name: &str| header.iter().position(|c| c == name);
     let (Some(it), Some(ix), Some(iy), Some(iz)) = (idx("t"), idx("x"), idx("y"), idx("z")) else {
+        let got: Vec<&str> = header.iter().collect();
         return Err(err(
             hl,
-            format!("header must name the columns t,x,y,z, got `{header}`"),
+            format!(
+                "header must name the columns t,x,y,z, got `{}`",
+                got.join(",")
+            ),
         ));
     };
     let mut out: Vec<(f64, Vector3<f64>)> = Vec::new();
-    for (ln, l) in lines {
-        let f: Vec<&str> = l.split(',').map(str::trim).collect();
-        if f.len() != cols.len() {
+    for rec in rd.records() {
+        let rec = rec.map_err(|e| err(line_of(&e), e.to_string()))?;
+        let ln = rec.position().map_or(hl, |p| p.line());
+        if rec.len() != header.len() {
             return Err(err(
                 ln,
-                format!("expected {} columns, got {}", cols.len(), f.len()),
+                format!("expected {} columns, got {}", header.len(), rec.len()),
             ));
         }
         let num = |i: usize, c: &str| -> Result<f64, HandError> {
-            let v: f64 = f[i]
+            let v: f64 = rec[i]
                 .parse()
-                .map_err(|_| err(ln, format!("column {c}: `{}` is not a number", f[i])))?;
+                .map_err(|_| err(ln, format!("column {c}: `{}` is not a number", &rec[i])))?;
             if v.is_finite() {
                 Ok(v)
             } else {

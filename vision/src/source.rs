@@ -107,21 +107,30 @@ impl DirectorySource {
                 source: e,
             })?;
             let mut stamps = std::collections::HashMap::new();
-            for (i, line) in text.lines().enumerate() {
-                let line = line.trim();
-                if line.is_empty() || (i == 0 && line.starts_with("file")) {
-                    continue;
-                }
-                let bad = || {
+            let mut rd = csv::ReaderBuilder::new()
+                .has_headers(false)
+                .trim(csv::Trim::All)
+                .flexible(true)
+                .from_reader(text.as_bytes());
+            for (i, rec) in rd.records().enumerate() {
+                let bad = |line: u64, got: String| {
                     FrameError::Config(format!(
-                        "{}:{}: expected `file,capture_ns`, got {line:?}",
-                        csv.display(),
-                        i + 1
+                        "{}:{line}: expected `file,capture_ns`, got {got:?}",
+                        csv.display()
                     ))
                 };
-                let (f, ns) = line.split_once(',').ok_or_else(bad)?;
-                let ns: u64 = ns.trim().parse().map_err(|_| bad())?;
-                stamps.insert(f.trim().to_string(), ns);
+                let rec =
+                    rec.map_err(|e| bad(e.position().map_or(0, |p| p.line()), e.to_string()))?;
+                let line = rec.position().map_or(0, |p| p.line());
+                if i == 0 && rec.get(0).is_some_and(|f| f.starts_with("file")) {
+                    continue;
+                }
+                let got = || rec.iter().collect::<Vec<_>>().join(",");
+                if rec.len() != 2 {
+                    return Err(bad(line, got()));
+                }
+                let ns: u64 = rec[1].parse().map_err(|_| bad(line, got()))?;
+                stamps.insert(rec[0].to_string(), ns);
             }
             names
                 .into_iter()

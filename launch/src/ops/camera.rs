@@ -82,16 +82,22 @@ fn read_truth(dir: &Path) -> Result<std::collections::HashMap<String, [f64; 3]>>
     let Ok(text) = std::fs::read_to_string(&path) else {
         return Ok(m);
     };
-    for (i, line) in text.lines().enumerate().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let bad = || format!("{}:{}: expected `file,x,y,z`", path.display(), i + 1);
-        anyhow::ensure!(f.len() == 4, bad());
-        let v: Vec<f64> = f[1..]
+    let mut rd = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    for rec in rd.records() {
+        let rec = rec.with_context(|| format!("{}: expected `file,x,y,z`", path.display()))?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let bad = || format!("{}:{line}: expected `file,x,y,z`", path.display());
+        anyhow::ensure!(rec.len() == 4, bad());
+        let v: Vec<f64> = rec
             .iter()
-            .map(|s| s.trim().parse::<f64>())
+            .skip(1)
+            .map(str::parse::<f64>)
             .collect::<Result<_, _>>()
             .map_err(|_| anyhow::anyhow!(bad()))?;
-        m.insert(f[0].to_string(), [v[0], v[1], v[2]]);
+        m.insert(rec[0].to_string(), [v[0], v[1], v[2]]);
     }
     Ok(m)
 }
