@@ -1,4 +1,4 @@
-//! Message types and service names shared by every process of the pipeline (DESIGN.md §2, §8).
+//! Message types and service names shared by every process of the pipeline (`docs/design.md` §2, §8).
 //!
 //! Every payload is a fixed-size `#[repr(C)]` struct deriving iceoryx2's `ZeroCopySend`, with
 //! an explicit versioned `#[type_name("hrc::…/vN")]` so that the name does not depend on the
@@ -131,7 +131,7 @@ pub mod track_status {
 /// Most predictions an estimate carries.
 pub const MAX_PREDICTIONS: usize = 8;
 
-/// The hand estimate in the robot base frame with multistep predictions (DESIGN §4).
+/// The hand estimate in the robot base frame with multistep predictions (`docs/design.md` §4).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("hrc::ObstacleEstimate/v1")]
@@ -165,7 +165,7 @@ pub const MAX_CONTROL_POINTS: usize = 64;
 /// Most HMM transition probabilities a setpoint reports.
 pub const MAX_TRANSITIONS: usize = 64;
 
-/// The planner's output: the Cartesian setpoint and its diagnostics (DESIGN §3.5).
+/// The planner's output: the Cartesian setpoint and its diagnostics (`docs/design.md` §3.5).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("hrc::Setpoint/v1")]

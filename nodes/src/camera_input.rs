@@ -1,4 +1,4 @@
-//! The perception process's camera path (DESIGN §4.1): frames in — from the simulated cell's
+//! The perception process's camera path (`docs/design.md` §4.1): frames in — from the simulated cell's
 //! `camera/frames` topic, a directory of recorded frames, or a live V4L2 camera — AprilTag
 //! detection and our planar pose, and the result as a marker observation: published on
 //! `camera/markers` (so recordings, profiling and replay see it) and handed to the tracker.

@@ -1,4 +1,4 @@
-//! `hrc node perception`: camera in, obstacle estimates out (DESIGN §4). The camera is either
+//! `hrc node perception`: camera in, obstacle estimates out (`docs/design.md` §4). The camera is either
 //! marker observations (`camera/markers`, the simulated cell's noise-model camera) or frames —
 //! the cell's rendered `camera/frames`, a directory of recorded frames, a live V4L2 camera — in
 //! which this process detects the AprilTag itself ([`crate::camera_input`]). Event driven:

@@ -1,4 +1,4 @@
-//! Perception stage (DESIGN.md §4): marker observations in the camera frame → robot base frame
+//! Perception stage (`docs/design.md` §4): marker observations in the camera frame → robot base frame
 //! → Kalman filter on the hand (constant velocity or constant acceleration) with an innovation
 //! gate → the obstacle estimate `N(mu_obs, Sigma_obs)` the planner consumes, with a multistep
 //! prediction at configured horizons, validity and age. Pure: time is passed in.

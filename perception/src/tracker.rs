@@ -1,6 +1,6 @@
 //! The hand tracker: marker observations in the camera frame → robot base frame → Kalman filter
 //! (CV or CA) with an innovation gate → obstacle estimate `N(mu, Sigma)` at the query time plus
-//! multistep predictions at configured horizons (DESIGN.md §4).
+//! multistep predictions at configured horizons (`docs/design.md` §4).
 //!
 //! * Timestamps are **capture** times. The estimate at a query time `now` is the filter
 //!   predicted from its last capture time to `now` (this compensates the camera latency), and

@@ -1,4 +1,4 @@
-//! Parameters a cell engineer can reason about (DESIGN.md §3.3.1): distances and times from
+//! Parameters a cell engineer can reason about (`docs/design.md` §3.3.1): distances and times from
 //! which the paper's `gamma`, the GMM covariances, `chi` and the control-point dynamics are
 //! derived, and the reverse — the distances and times any configuration implies.
 //!
@@ -250,7 +250,7 @@ mod tests {
 
     #[test]
     fn the_paper_preset_reads_back() {
-        // gamma = 10 with ~2.2 cm across: half speed ~22 cm, stop ~12 cm (DESIGN §3.3.1).
+        // gamma = 10 with ~2.2 cm across: half speed ~22 cm, stop ~12 cm (`docs/design.md` §3.3.1).
         let imp = Implied::of(&PlannerConfig::paper(), 0.01).unwrap();
         assert!((imp.half_speed_across_m - 0.2236).abs() < 1e-3, "{imp:?}");
         assert!((imp.stop_across_m - 0.1209).abs() < 1e-3);

@@ -1,4 +1,4 @@
-//! The 1 kHz robot bridge (DESIGN.md §5): a second-order filter that turns the planner's
+//! The 1 kHz robot bridge (`docs/design.md` §5): a second-order filter that turns the planner's
 //! setpoints into a command stream inside the Panda's Cartesian limits, a watchdog on the
 //! setpoint and obstacle streams, an independent ISO/TS 15066 speed-and-separation monitor,
 //! input validation, and robot backends behind one trait (simulated Panda; real Panda through

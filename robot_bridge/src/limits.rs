@@ -1,5 +1,5 @@
 //! Cartesian limits of the commanded stream and the filter that keeps a setpoint stream inside
-//! them (DESIGN.md §5).
+//! them (`docs/design.md` §5).
 //!
 //! The filter is a critically damped second-order system (natural frequency `omega`) pulling
 //! the commanded position towards the setpoint with the setpoint's velocity as feed-forward:

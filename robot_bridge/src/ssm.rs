@@ -1,5 +1,5 @@
 //! ISO/TS 15066 speed and separation monitoring, an independent layer between the planner and
-//! the backend (DESIGN.md §5.2). It can only slow or stop the robot.
+//! the backend (`docs/design.md` §5.2). It can only slow or stop the robot.
 //!
 //! Protective separation `S_p = S_h + S_r + S_s + C + Z_d + Z_r` with `S_h = v_h (T_r + T_s)`,
 //! `S_r = v_r T_r`, `S_s = v_r T_s / 2` (a linear stop from `v_r` over `T_s`), `v_r` the robot's

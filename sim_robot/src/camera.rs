@@ -1,4 +1,4 @@
-//! The simulated camera (DESIGN.md §6): a fixed pinhole camera observing the hand marker at a
+//! The simulated camera (`docs/design.md` §6): a fixed pinhole camera observing the hand marker at a
 //! frame rate, with latency, Gaussian noise in the camera frame (larger in depth), occasional
 //! large errors (up to 4 cm, as the paper saw), burst dropouts (occlusion) and loss outside the
 //! field of view. Output: marker observations in the camera frame, stamped with their capture

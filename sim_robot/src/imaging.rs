@@ -1,4 +1,4 @@
-//! The rendered camera of the simulated cell (DESIGN.md §4.1, §6): instead of a noisy
+//! The rendered camera of the simulated cell (`docs/design.md` §4.1, §6): instead of a noisy
 //! position, each frame is rendered — the tag36h11 marker on the back of the hand, at its true
 //! pose, through the calibrated pinhole camera — and the real detector and pose solver measure
 //! it. What the perception stage receives is then exactly what a real camera path would give:

@@ -1,4 +1,4 @@
-//! The simulated operator's hand (DESIGN.md §6): scripted motions placed relative to a point of
+//! The simulated operator's hand (`docs/design.md` §6): scripted motions placed relative to a point of
 //! the task path, seeded random reaching, and replay of a recorded `t,x,y,z` CSV. Every motion
 //! ends with the hand leaving the cell (`None`), so the robot can finish its task.
 //!

@@ -1,4 +1,4 @@
-//! The real camera path (DESIGN.md §4.1): image frames → AprilTag (tag36h11) detection → the
+//! The real camera path (`docs/design.md` §4.1): image frames → AprilTag (tag36h11) detection → the
 //! tag's pose from its four corners with our own planar pose solver → a marker observation in
 //! the camera frame for the perception stage (§4).
 //!

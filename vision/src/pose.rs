@@ -1,5 +1,5 @@
 //! Planar pose from point correspondences: the tag's rotation and translation in the camera
-//! frame from its four corners (DESIGN.md §4.1).
+//! frame from its four corners (`docs/design.md` §4.1).
 //!
 //! 1. Homography by the normalised DLT (Hartley): the model plane `z = 0` → undistorted
 //!    normalised image points; the null vector of `AᵀA` (9×9, fixed size).

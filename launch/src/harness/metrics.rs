@@ -1,4 +1,4 @@
-//! The paper's Table 1 metrics, with our definitions (DESIGN.md §7).
+//! The paper's Table 1 metrics, with our definitions (`docs/design.md` §7).
 //!
 //! * `rho`: share of encounters in which the true hand-to-EE distance stayed at or above the
 //!   safety distance (0.10 m). An encounter starts when the distance first drops below the

@@ -1,5 +1,5 @@
 //! `hrc profile FILE.mcap`: per-stage and end-to-end latency from the stage stamps the samples
-//! carry (DESIGN §2), the bridge's 1 kHz period error and overruns, and message rates.
+//! carry (`docs/design.md` §2), the bridge's 1 kHz period error and overruns, and message rates.
 //!
 //! Latency is taken from the bridge's published state: every state carries the stamps of the
 //! setpoint it used, which carries the estimate's, which carries the observation's. For each

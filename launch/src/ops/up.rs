@@ -1,6 +1,6 @@
 //! `hrc up`: start the processes of a launch file, supervise them (restart policy per process),
 //! forward SIGINT/SIGTERM, shut down in order, and summarise the run from its recording (the
-//! metrics of DESIGN §7, computed from ground truth exactly as `hrc sim` computes them).
+//! metrics of `docs/design.md` §7, computed from ground truth exactly as `hrc sim` computes them).
 //!
 //! Shut-down order: planner first (the bridge's watchdog then stops the robot on its own),
 //! then perception, the simulated cell, the bridge, and the recorder last so that it records
@@ -162,7 +162,7 @@ pub struct UpOptions {
 /// The summary of a run.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
-    /// The metrics (DESIGN §7).
+    /// The metrics (`docs/design.md` §7).
     pub metrics: RunMetrics,
     /// Safe and done within the scenario's budget.
     pub passed: bool,
