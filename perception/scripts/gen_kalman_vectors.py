@@ -5,13 +5,15 @@ Constant-velocity (6 states) and constant-acceleration (9 states) models, state 
 [px, py, pz, vx, vy, vz(, ax, ay, az)], process noise from
 filterpy.common.Q_continuous_white_noise(order_by_dim=False), position measurements with a
 full (rotated) covariance, irregular time steps. After every predict + update the state and the
-covariance are recorded.
+covariance are recorded, and the state filterpy predicts `lead` seconds ahead of it (what the
+tracker reports at a later `now`: position and velocity together).
 
     python3 perception/scripts/gen_kalman_vectors.py > perception/tests/data/kalman_filterpy.json
 
 Needs numpy and filterpy (pip install numpy filterpy). CI does not run it; the output is
 committed.
 """
+import copy
 import json
 import sys
 from math import factorial
@@ -34,6 +36,7 @@ def transition(dim, dt):
 
 def case(name, dim, q, seed):
     rng = np.random.default_rng(seed)
+    lead_rng = np.random.default_rng(seed + 100)  # a stream of its own: the steps stay as before
     kf = KalmanFilter(dim_x=dim, dim_z=3)
     kf.H = np.hstack([np.eye(3), np.zeros((3, dim - 3))])
     a = rng.normal(size=(3, 3))
@@ -53,7 +56,21 @@ def case(name, dim, q, seed):
         truth = truth + rng.normal(scale=0.02, size=3)
         z = truth + rng.multivariate_normal(np.zeros(3), r)
         kf.update(z.reshape(3, 1))
-        steps.append({"dt": dt, "z": z.tolist(), "x": kf.x.ravel().tolist(), "p": kf.P.tolist()})
+        lead = float(lead_rng.uniform(0.0, 0.05))
+        ahead = copy.deepcopy(kf)
+        ahead.F = transition(dim, lead)
+        ahead.Q = Q_continuous_white_noise(dim=dim // 3, dt=lead, spectral_density=q, block_size=3, order_by_dim=False)
+        ahead.predict()
+        steps.append(
+            {
+                "dt": dt,
+                "z": z.tolist(),
+                "x": kf.x.ravel().tolist(),
+                "p": kf.P.tolist(),
+                "lead": lead,
+                "x_ahead": ahead.x.ravel().tolist(),
+            }
+        )
     return {
         "name": name,
         "dim": dim,

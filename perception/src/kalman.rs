@@ -159,6 +159,14 @@ impl<const D: usize> Kf<D> {
         (mean, cov)
     }
 
+    /// Velocity predicted `h ≥ 0` seconds ahead of the estimate (constant velocity: the
+    /// estimate's; constant acceleration: plus `a h`), without changing it.
+    pub fn predict_velocity(&self, h: f64) -> Vector3<f64> {
+        let f = transition::<D>(h);
+        let fv: SMatrix<f64, 3, D> = f.fixed_rows::<3>(3).into_owned();
+        fv * self.x
+    }
+
     /// Position.
     pub fn position(&self) -> Vector3<f64> {
         self.x.fixed_rows::<3>(0).into_owned()
@@ -200,9 +208,13 @@ mod tests {
             5.0,
         );
         kf.x[4] = 0.7;
+        kf.x[7] = -2.0;
         let (m, c) = kf.predict_position(0.2, 50.0);
+        let v = kf.predict_velocity(0.2);
         kf.predict_to(0.2, 50.0);
         assert!((m - kf.position()).amax() < 1e-15);
+        assert!((v - kf.velocity()).amax() < 1e-15);
+        assert!((v.y - (0.7 - 2.0 * 0.2)).abs() < 1e-12, "{v}");
         assert!((c - kf.p.fixed_view::<3, 3>(0, 0)).amax() < 1e-15);
     }
 }

@@ -620,7 +620,8 @@ impl Tracker {
         let (mean, cov) = each!(f, k => k.predict_position(lead, q));
         out.mean = mean;
         out.cov = cov;
-        out.velocity = each!(f, k => k.velocity());
+        // Predicted to `now` like the mean: with the CA model the two differ by `a · lead`.
+        out.velocity = each!(f, k => k.predict_velocity(lead));
         for (slot, &h) in out.predictions.iter_mut().zip(&self.cfg.horizons_s) {
             let (m, c) = each!(f, k => k.predict_position(lead + h, q));
             *slot = Prediction {

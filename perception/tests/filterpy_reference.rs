@@ -27,6 +27,8 @@ struct Step {
     z: Vec<f64>,
     x: Vec<f64>,
     p: Vec<Vec<f64>>,
+    lead: f64,
+    x_ahead: Vec<f64>,
 }
 
 fn run<const D: usize>(c: &Case) {
@@ -38,12 +40,19 @@ fn run<const D: usize>(c: &Case) {
         t: 0.0,
     };
     let mut t = 0.0;
-    let (mut wx, mut wp) = (0.0f64, 0.0f64);
+    let (mut wx, mut wp, mut wa) = (0.0f64, 0.0f64, 0.0f64);
     for s in &c.steps {
         t += s.dt;
         kf.predict_to(t, c.q);
         kf.update(&Vector3::new(s.z[0], s.z[1], s.z[2]), &r)
             .unwrap();
+        // What the tracker reports `lead` later: position and velocity predicted together.
+        let (pos, _) = kf.predict_position(s.lead, c.q);
+        let vel = kf.predict_velocity(s.lead);
+        for i in 0..3 {
+            wa = wa.max((pos[i] - s.x_ahead[i]).abs());
+            wa = wa.max((vel[i] - s.x_ahead[3 + i]).abs());
+        }
         for i in 0..D {
             wx = wx.max((kf.x[i] - s.x[i]).abs());
             for j in 0..D {
@@ -58,6 +67,11 @@ fn run<const D: usize>(c: &Case) {
         }
     }
     assert!(wx < 1e-9, "{}: state differs by {wx}", c.name);
+    assert!(
+        wa < 1e-9,
+        "{}: predicted position or velocity differs by {wa}",
+        c.name
+    );
     assert!(
         wp < 1e-9,
         "{}: covariance differs by {wp} (relative)",

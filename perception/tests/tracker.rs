@@ -353,3 +353,45 @@ fn bad_input_is_refused_counted_and_not_propagated() {
     assert_eq!(before.mean, after.mean);
     assert!(after.mean.iter().all(|v| v.is_finite()));
 }
+
+#[test]
+fn the_reported_velocity_is_predicted_to_now_like_the_mean() {
+    // A hand accelerating at 4 m/s² along y, seen exactly; the estimate is asked for 20 ms
+    // after the last frame. With the CA model the velocity at `now` is the filter's plus
+    // a · 20 ms (0.08 m/s), as the mean is predicted to `now`; it must match the velocity the
+    // mean's own prediction implies.
+    let mut tr = Tracker::new(TrackerConfig {
+        model: MotionModel::ConstantAcceleration,
+        ..TrackerConfig::default()
+    })
+    .unwrap();
+    let iso = tr.config().extrinsics.isometry();
+    let a = 4.0;
+    let hand = |t: f64| Vector3::new(0.5, -0.3 + 0.5 * a * t * t, 0.35);
+    let dt = 1.0 / 30.0;
+    for k in 0..60 {
+        let capture = k as f64 * dt;
+        let obs = MarkerObservation {
+            capture_time: capture,
+            position_cam: iso.inverse_transform_point(&hand(capture).into()).coords,
+        };
+        let _ = tr.observe(&obs, capture).unwrap();
+    }
+    let last = 59.0 * dt;
+    let lead = 0.02;
+    let at_filter = tr.estimate(last).unwrap();
+    let est = tr.estimate(last + lead).unwrap();
+    let v_true = a * (last + lead);
+    assert!(
+        (est.velocity.y - v_true).abs() < 0.01,
+        "velocity {} at now, truth {v_true}",
+        est.velocity.y
+    );
+    // The filter's own velocity is 20 ms older: a · lead slower.
+    assert!((est.velocity.y - at_filter.velocity.y - a * lead).abs() < 0.01);
+    // And it is the derivative of the predicted mean.
+    let h = 1e-4;
+    let ahead = tr.estimate(last + lead + h).unwrap();
+    let dm = (ahead.mean - est.mean) / h;
+    assert!((dm - est.velocity).amax() < 1e-3, "{dm} vs {}", est.velocity);
+}
