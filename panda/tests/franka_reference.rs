@@ -73,8 +73,14 @@ fn home_pose_flange_position() {
         .translation
         .vector;
     assert!(
-        (p - Vector3::new(0.3069, 0.0, 0.5903)).amax() < 5e-5,
+        (p - Vector3::new(0.306891, 0.0, 0.590282)).amax() < 1e-6,
         "{p:?}"
+    );
+    // The number the docs give is this one.
+    let doc = include_str!("../../docs/sim_robot.md");
+    assert!(
+        doc.contains("(0.306891, 0, 0.590282) m"),
+        "docs/sim_robot.md must give the ready-pose flange as computed"
     );
     let theirs = Model::native_fer().pose_q(Frame::Flange, &Q_HOME, &IDENTITY, &IDENTITY);
     assert!((p - Vector3::new(theirs[12], theirs[13], theirs[14])).amax() < 1e-12);

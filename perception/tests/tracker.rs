@@ -393,5 +393,9 @@ fn the_reported_velocity_is_predicted_to_now_like_the_mean() {
     let h = 1e-4;
     let ahead = tr.estimate(last + lead + h).unwrap();
     let dm = (ahead.mean - est.mean) / h;
-    assert!((dm - est.velocity).amax() < 1e-3, "{dm} vs {}", est.velocity);
+    assert!(
+        (dm - est.velocity).amax() < 1e-3,
+        "{dm} vs {}",
+        est.velocity
+    );
 }

@@ -64,11 +64,24 @@ pub fn speed_scale(advance: &[f64], state: usize, lookahead: usize, stop_below: 
     }
 }
 
+/// `ln(e^a + e^b)`, exact when either is `−∞`.
+fn log_add_exp(a: f64, b: f64) -> f64 {
+    let (hi, lo) = if a >= b { (a, b) } else { (b, a) };
+    if lo == f64::NEG_INFINITY {
+        hi
+    } else {
+        hi + (lo - hi).exp().ln_1p()
+    }
+}
+
 /// A left–right HMM over `n` states with a forward filter (belief only moves forward).
 #[derive(Debug, Clone)]
 pub struct LeftRightHmm {
     advance: Vec<f64>,
     belief: Vec<f64>,
+    /// `ln belief`, the filter's own state: probabilities far below `f64`'s range stay
+    /// representable, so evidence can revive a state the linear belief would have lost.
+    log_belief: Vec<f64>,
     scratch: Vec<f64>,
     state: usize,
 }
@@ -79,11 +92,20 @@ impl LeftRightHmm {
         let mut h = Self {
             advance: vec![1.0; n],
             belief: vec![0.0; n],
+            log_belief: vec![f64::NEG_INFINITY; n],
             scratch: vec![0.0; n],
             state: 0,
         };
         h.reset();
         h
+    }
+
+    fn put_belief(&mut self, k: usize) {
+        self.belief.fill(0.0);
+        self.belief[k] = 1.0;
+        self.log_belief.fill(f64::NEG_INFINITY);
+        self.log_belief[k] = 0.0;
+        self.state = k;
     }
 
     /// Number of states.
@@ -98,8 +120,7 @@ impl LeftRightHmm {
 
     /// Back to `pi_1 = 1`.
     pub fn reset(&mut self) {
-        self.belief.fill(0.0);
-        self.belief[0] = 1.0;
+        self.put_belief(0);
         self.state = 0;
     }
 
@@ -140,6 +161,11 @@ impl LeftRightHmm {
             .collect()
     }
 
+    /// The forward belief over the states (travel order; sums to 1).
+    pub fn belief(&self) -> &[f64] {
+        &self.belief
+    }
+
     /// Current state (index in travel order); never decreases until [`Self::reset`].
     pub fn state(&self) -> usize {
         self.state
@@ -150,8 +176,7 @@ impl LeftRightHmm {
         let k = k.min(self.len() - 1);
         if k > self.state {
             self.state = k;
-            self.belief.fill(0.0);
-            self.belief[k] = 1.0;
+            self.put_belief(k);
         }
     }
 
@@ -161,30 +186,42 @@ impl LeftRightHmm {
     pub fn filter(&mut self, log_emission: &[f64], p_advance: f64) -> usize {
         let n = self.len();
         debug_assert_eq!(log_emission.len(), n);
-        let max_le = log_emission
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max);
-        let mut total = 0.0;
+        // A forward step in log space (log-sum-exp): `ln pred_j + le_j` for every state,
+        // normalised by the largest of them over the states the prediction reaches, so the
+        // largest term is exactly 1 and the sum never underflows. (Normalising by the largest
+        // emission over all states lets a far-away observation that favours a state the
+        // filter cannot reach yet wipe out every reachable one.)
+        let (ln_stay, ln_go) = ((1.0 - p_advance).ln(), p_advance.ln());
+        let mut max_joint = f64::NEG_INFINITY;
         for (j, le) in log_emission.iter().enumerate() {
-            let stay = if j + 1 == n { 1.0 } else { 1.0 - p_advance };
-            let mut pred = self.belief[j] * stay;
+            let stay = if j + 1 == n { 0.0 } else { ln_stay };
+            let mut pred = self.log_belief[j] + stay;
             if j > 0 {
-                pred += self.belief[j - 1] * p_advance;
+                pred = log_add_exp(pred, self.log_belief[j - 1] + ln_go);
             }
-            let v = pred * (le - max_le).exp();
-            self.scratch[j] = v;
-            total += v;
+            let joint = pred + le;
+            self.scratch[j] = joint;
+            if joint > max_joint {
+                max_joint = joint;
+            }
         }
-        if total > 0.0 && total.is_finite() {
-            for (b, s) in self.belief.iter_mut().zip(&self.scratch) {
-                *b = s / total;
+        if max_joint.is_finite() {
+            let total: f64 = self.scratch.iter().map(|v| (v - max_joint).exp()).sum();
+            let norm = max_joint + total.ln();
+            for ((lb, b), v) in self
+                .log_belief
+                .iter_mut()
+                .zip(self.belief.iter_mut())
+                .zip(&self.scratch)
+            {
+                *lb = v - norm;
+                *b = lb.exp();
             }
         }
         // Left-right: no mass behind the current state.
         let mut best = self.state;
         for j in self.state..n {
-            if self.belief[j] > self.belief[best] {
+            if self.log_belief[j] > self.log_belief[best] {
                 best = j;
             }
         }
