@@ -112,6 +112,7 @@ fn json_output_has_exactly_the_documented_keys() {
     let mut want = vec![
         "rho",
         "encounters",
+        "robot_caused",
         "delta_l",
         "t_stop_s",
         "t_comp_us_p50",
@@ -196,8 +197,10 @@ fn eval_prints_a_row_per_controller_and_xi() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = v.as_array().unwrap();
     assert_eq!(rows.len(), 3);
+    let n = Scenario::load_suite(&suite_dir()).unwrap().len();
     assert!(
         rows.iter()
-            .all(|r| r["runs"] == 14 && r["limit_violations"] == 0)
+            .all(|r| r["runs"] == n && r["limit_violations"] == 0),
+        "{rows:?}"
     );
 }

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use launch::harness::tune::{self, Evaluated};
+use sim_robot::scenario::Scenario;
 
 fn hrc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_hrc"))
@@ -18,7 +19,7 @@ fn tmp(name: &str) -> PathBuf {
 #[test]
 fn grid_and_random_points() {
     let pts = tune::load_points(
-        "[grid]\nxi = [0.0, 0.5]\n\"physical.stop_m\" = [0.1, 0.12, 0.14]\n",
+        "[grid]\nxi = [0.0, 0.5]\n\"physical.stop_m\" = [0.02, 0.04, 0.06]\n",
         "g",
     )
     .unwrap();
@@ -67,7 +68,7 @@ fn bad_grid_files_name_the_field() {
 
 fn ev(rho: f64, overhead: f64) -> Evaluated {
     let json = format!(
-        r#"{{"point":{{}},"row":{{"controller":"bspline-hmm","xi":null,"ssm":false,"runs":1,"encounters":1,"rho_pct":{rho},"delta_l_mean":0,"delta_l_sd":0,"t_stop_mean_s":null,"t_stop_sd_s":null,"stops":0,"t_comp_mean_us":0,"t_comp_sd_us":0,"completed_pct":100,"passed_pct":100,"time_overhead_pct":{overhead},"min_distance_m":null,"limit_violations":0,"speedup":1,"simulated_s":1}},"pareto":false}}"#
+        r#"{{"point":{{}},"row":{{"controller":"bspline-hmm","xi":null,"ssm":false,"runs":1,"encounters":1,"robot_caused":0,"robot_caused_pct":0,"rho_pct":{rho},"delta_l_mean":0,"delta_l_sd":0,"t_stop_mean_s":null,"t_stop_sd_s":null,"stops":0,"t_comp_mean_us":0,"t_comp_sd_us":0,"completed_pct":100,"passed_pct":100,"time_overhead_pct":{overhead},"min_distance_m":null,"limit_violations":0,"speedup":1,"simulated_s":1}},"pareto":false}}"#
     );
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     // Build through the public fields.
@@ -98,9 +99,9 @@ fn params_prints_the_implied_distances() {
     let o = hrc().arg("params").output().unwrap();
     assert!(o.status.success());
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("half speed: 0.320 m beside the path"), "{out}");
-    assert!(out.contains("full stop:  0.120 m beside the path"), "{out}");
-    assert!(out.contains("interior 0.030 /"), "{out}");
+    assert!(out.contains("half speed: 0.140 m beside the path"), "{out}");
+    assert!(out.contains("full stop:  0.030 m beside the path"), "{out}");
+    assert!(out.contains("interior 0.120 /"), "{out}");
     // A scenario file: its [planner] table.
     let sc =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim_robot/scenarios/06_rest_on_path.toml");
@@ -141,17 +142,19 @@ fn tune_writes_a_table_points_and_a_plot() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let odd = Scenario::load_suite(&suite).unwrap().len().div_ceil(2);
     assert!(
-        String::from_utf8_lossy(&o.stderr).contains("14/14 runs"),
-        "progress bar: 2 points × 7 scenarios × 1 seed"
+        String::from_utf8_lossy(&o.stderr).contains(&format!("{0}/{0} runs", 2 * odd)),
+        "progress bar: 2 points × {odd} scenarios × 1 seed"
     );
     let points: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("points.json")).unwrap()).unwrap();
     let rows = points.as_array().unwrap();
     assert_eq!(rows.len(), 2);
-    // xi = 1 never slows: no time overhead beyond the hand; xi = 0 is safer.
-    let rho = |i: usize| rows[i]["row"]["rho_pct"].as_f64().unwrap();
-    assert!(rho(0) > rho(1), "xi = 0 {} vs xi = 1 {}", rho(0), rho(1));
+    // xi = 1 never slows (eq. 10b: alpha = 1); xi = 0 slows for the hands.
+    let overhead = |i: usize| rows[i]["row"]["time_overhead_pct"].as_f64().unwrap();
+    assert!(overhead(1) < 1.0, "xi = 1: {}", overhead(1));
+    assert!(overhead(0) > 5.0, "xi = 0: {}", overhead(0));
     assert!(
         std::fs::read_to_string(out.join("pareto.svg"))
             .unwrap()

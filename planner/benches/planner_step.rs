@@ -34,6 +34,9 @@ fn obstacles(k: usize) -> Vec<ObstaclePoint> {
         .map(|j| ObstaclePoint {
             mean: Vector3::new(0.52 + 0.01 * j as f64, -0.05 + 0.02 * j as f64, 0.36),
             cov: Matrix3::identity() * (1e-4 * (1.0 + j as f64)),
+            velocity: Vector3::new(0.2, 0.4, 0.0),
+            horizon_s: 0.05 * j as f64,
+            age_s: 0.04,
         })
         .collect()
 }

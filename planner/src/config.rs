@@ -26,6 +26,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::PlannerError;
+use crate::avoidance::AvoidanceConfig;
 use crate::dynamics::MassSpringDamper;
 use crate::gmm::GmmConfig;
 use crate::physical::PhysicalParams;
@@ -81,6 +82,8 @@ pub struct PlannerConfig {
     /// Physical description; when present it replaces `gamma`, the GMM deviations, `chi` and
     /// the dynamics (see [`crate::physical`]).
     pub physical: Option<PhysicalParams>,
+    /// The avoidance deviations (`docs/design.md` §9); off in the paper preset.
+    pub avoidance: AvoidanceConfig,
 }
 
 impl Default for PlannerConfig {
@@ -88,9 +91,11 @@ impl Default for PlannerConfig {
     /// and the dynamics derived from [`PhysicalParams::SHIPPED`] (chosen by `hrc tune` on half
     /// of the default suite, reported on the other half; `docs/results.md`).
     fn default() -> Self {
-        PhysicalParams::SHIPPED
+        let mut c = PhysicalParams::SHIPPED
             .apply(&Self::paper())
-            .expect("the shipped physical preset is valid")
+            .expect("the shipped physical preset is valid");
+        c.avoidance = AvoidanceConfig::default();
+        c
     }
 }
 
@@ -115,6 +120,7 @@ impl PlannerConfig {
             alpha_rise_per_s: 2.0,
             max_obstacle_points: 16,
             physical: None,
+            avoidance: AvoidanceConfig::off(),
         }
     }
 }
@@ -213,7 +219,7 @@ impl PlannerConfig {
         if self.max_obstacle_points == 0 {
             return Err(bad("max_obstacle_points", "must be >= 1"));
         }
-        Ok(())
+        self.avoidance.validate()
     }
 }
 

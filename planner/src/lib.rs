@@ -11,6 +11,7 @@
 //! | GMM along the path | eq. (7) | [`gmm`] |
 //! | left–right HMM, `a_{i,i+1} = phi(D_M)`, `alpha` | eq. (3), (8), (9) | [`hmm`] |
 //! | the `xi` blend | eq. (10a), (10b) | [`xi`] |
+//! | graded slowing, stopping-distance rule, repulsion across the hand's motion, evasion, guard | deviations (`docs/design.md` §9) | [`avoidance`] |
 //! | one step of all of the above | – | [`planner`] |
 //!
 //! No I/O, no IPC, no clock but the step's own compute-time measurement: time is the `dt`
@@ -18,6 +19,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod avoidance;
 pub mod bspline;
 pub mod config;
 pub mod dynamics;
@@ -31,6 +33,7 @@ pub mod task;
 pub mod timing;
 pub mod xi;
 
+pub use avoidance::AvoidanceConfig;
 pub use config::{PlannerConfig, StateSource};
 pub use planner::{ObstaclePoint, Planner, RobotInput, Setpoint};
 pub use task::TaskConfig;

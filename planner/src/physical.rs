@@ -60,13 +60,15 @@ impl PhysicalParams {
         along_over_across: 1.5,
     };
 
-    /// The shipped defaults: the Pareto point of `hrc tune --grid launch/grids/defaults.toml
-    /// --split odd --seeds 2` at xi = 0.5 with the highest rho, confirmed on the even half
-    /// (`docs/results.md`): a wider slow-down zone and half the paper preset's deflection.
+    /// The shipped defaults (`docs/results.md`): with the avoidance deviations in force
+    /// (`docs/design.md` §9) the HMM is a gentle slow-down near the path (half speed 14 cm
+    /// beside it, a stop at 3 cm) and the path bends hard (12 cm for a hand at 10 cm, the
+    /// repulsion falling as `1/r`), while the stopping rule, the guard and the evasion keep the
+    /// separation.
     pub const SHIPPED: Self = Self {
-        half_speed_m: 0.32,
-        stop_m: 0.12,
-        deflection_m: 0.03,
+        half_speed_m: 0.14,
+        stop_m: 0.03,
+        deflection_m: 0.12,
         ..Self::PAPER
     };
 }

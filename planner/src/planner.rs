@@ -21,6 +21,7 @@ use std::time::Instant;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::PlannerError;
+use crate::avoidance::{Evasion, HandPoint, graded_speed_scale, guard, separation_scale};
 use crate::bspline::{Basis, ORDER};
 use crate::config::{PlannerConfig, StateSource};
 use crate::dynamics::{ControlPointDynamics, MassSpringDamper};
@@ -39,6 +40,25 @@ pub struct ObstaclePoint {
     pub mean: Vector3<f64>,
     /// Covariance (m²); symmetric positive semi-definite (the hand extent makes it definite).
     pub cov: Matrix3<f64>,
+    /// The hand's velocity at that time (m/s; zero when unknown).
+    pub velocity: Vector3<f64>,
+    /// How far ahead of now this point is predicted (s; 0 for the estimate itself).
+    pub horizon_s: f64,
+    /// How long ago the hand was last measured (s): an unseen hand may have moved since.
+    pub age_s: f64,
+}
+
+impl ObstaclePoint {
+    /// A still hand seen now.
+    pub fn still(mean: Vector3<f64>, cov: Matrix3<f64>) -> Self {
+        Self {
+            mean,
+            cov,
+            velocity: Vector3::zeros(),
+            horizon_s: 0.0,
+            age_s: 0.0,
+        }
+    }
 }
 
 /// What the planner knows of the robot.
@@ -71,6 +91,10 @@ pub struct Setpoint {
     pub alpha: f64,
     /// Speed scale from the HMM before the blend (eq. 9).
     pub alpha_hat: f64,
+    /// Speed scale of the stopping-distance rule before the blend (§9; 1 without avoidance).
+    pub alpha_sep: f64,
+    /// Offset of the command from the deformed curve: evasion and guard (§9; m).
+    pub offset: Vector3<f64>,
     /// Control-point index of the robot's HMM state.
     pub state: usize,
     /// `a_{i,i+1}` for every control point `i` (eq. 8; 1 when no obstacle is ahead).
@@ -108,6 +132,8 @@ pub struct Planner {
     // Scratch, sized at construction.
     forces: Vec<Vector3<f64>>,
     sources: Vec<RepulsionSource>,
+    hand: Vec<HandPoint>,
+    evasion: Evasion,
     ahead: Vec<Prepared>,
     log_emission: Vec<f64>,
     out: Setpoint,
@@ -151,6 +177,8 @@ impl Planner {
             done: false,
             alpha: 1.0,
             alpha_hat: 1.0,
+            alpha_sep: 1.0,
+            offset: Vector3::zeros(),
             state: 0,
             transitions: vec![1.0; n],
             displacements: vec![Vector3::zeros(); n],
@@ -163,6 +191,8 @@ impl Planner {
             displaced: nominal.clone(),
             forces: vec![Vector3::zeros(); n],
             sources: Vec::with_capacity(cap),
+            hand: Vec::with_capacity(cap),
+            evasion: Evasion::default(),
             ahead: Vec::with_capacity(cap),
             log_emission: vec![0.0; n],
             cfg,
@@ -234,7 +264,16 @@ impl Planner {
             });
         }
         for (index, o) in obstacles.iter().enumerate() {
-            if !o.mean.iter().chain(o.cov.iter()).all(|v| v.is_finite()) {
+            if !o
+                .mean
+                .iter()
+                .chain(o.cov.iter())
+                .chain(o.velocity.iter())
+                .chain([&o.horizon_s, &o.age_s])
+                .all(|v| v.is_finite())
+                || o.horizon_s < 0.0
+                || o.age_s < 0.0
+            {
                 return Err(PlannerError::NonFiniteObstacle { index });
             }
             if !is_spd_semi(&o.cov) {
@@ -311,18 +350,72 @@ impl Planner {
             return Err(PlannerError::InvalidAlphaCap { cap: alpha_cap });
         }
         self.validate_inputs(obstacles, robot, dt)?;
+        self.prepare_hand(obstacles);
         self.repel(obstacles); // eq. (5)
         self.move_control_points(dt); // eq. (6), (10a)
         self.gmm.update(&self.displaced); // eq. (7)
         let u_robot = self.locate_robot(robot); // eq. (3)
         let behind = self.transitions(obstacles, u_robot); // eq. (8)
         let k_robot = self.hmm.state();
-        let alpha_hat = self.speed_scale(); // eq. (9)
-        let alpha_dot = self.blend_alpha(alpha_hat, alpha_cap, dt); // eq. (10b)
+        let alpha_hat = self.speed_scale(u_robot); // eq. (9)
+        let alpha_sep = self.separation_scale(); // §9, the stopping-distance rule
+        self.out.alpha_sep = alpha_sep;
+        let alpha_dot = self.blend_alpha(alpha_hat, alpha_sep, alpha_cap, dt); // eq. (10b)
         let phase = self.advance_phase(alpha_dot, dt); // eq. (9)
         self.output(phase, k_robot, alpha_hat, behind, dt); // eq. (1)–(2), deformed curve
         self.out.compute_ns = t0.elapsed().as_nanos() as u64;
         Ok(&self.out)
+    }
+
+    /// The obstacle points as the avoidance sees them (inflated by their uncertainty).
+    fn prepare_hand(&mut self, obstacles: &[ObstaclePoint]) {
+        let k = self.cfg.avoidance.uncertainty_k;
+        let cap = k * self.cfg.avoidance.obstacle_radius_cap_m;
+        self.hand.clear();
+        for o in obstacles {
+            let mut h = HandPoint::new(o.mean, &o.cov, o.velocity, o.horizon_s, k);
+            // The estimate keeps its whole uncertainty; predictions are capped (their spread
+            // is mostly the model's process noise). A hand unseen for longer than the grace
+            // may be anywhere it could have reached since (SaRA's reachable set, a sphere).
+            if o.horizon_s > 0.0 {
+                h.radius = h.radius.min(cap);
+            }
+            let av = &self.cfg.avoidance;
+            let unseen = (o.age_s - av.unseen_grace_s).max(0.0);
+            if unseen > 0.0 {
+                // Not where its last velocity would have carried it (a reach decelerates at
+                // its end), but anywhere within reach of where it was last seen.
+                h.mean = o.mean - o.velocity * (unseen + o.horizon_s);
+                h.radius += av.unseen_hand_speed_mps * (unseen + o.horizon_s);
+                h.velocity = Vector3::zeros();
+            }
+            self.hand.push(h);
+        }
+    }
+
+    /// The obstacle covariance eq. (5) and (8) use: the point's, but with avoidance a
+    /// prediction's is scaled down so that no deviation exceeds `obstacle_sigma_cap_m` (§9: the
+    /// predictions' spread is mostly the motion model's process noise, 13 cm at 0.3 s, and would
+    /// stop the robot and push its path for a hand still far away). The estimate keeps its
+    /// own, so an unseen (coasting) hand still makes the robot cautious as it grows.
+    fn obstacle_cov(&self, o: &ObstaclePoint) -> Matrix3<f64> {
+        let av = &self.cfg.avoidance;
+        let cov = &o.cov;
+        if !av.enabled || o.horizon_s <= 0.0 {
+            return *cov;
+        }
+        let max = cov[(0, 0)].max(cov[(1, 1)]).max(cov[(2, 2)]);
+        let cap = av.obstacle_sigma_cap_m * av.obstacle_sigma_cap_m;
+        if max > cap { cov * (cap / max) } else { *cov }
+    }
+
+    /// How much of the deformation `xi` leaves (eq. 10a's stiffening, as a fraction).
+    fn deformation_share(&self) -> f64 {
+        if self.cfg.xi <= 0.0 {
+            0.0
+        } else {
+            (2.0 * self.cfg.xi).min(1.0)
+        }
     }
 
     /// Eq. (5): the repulsive force on every displaced control point from the worst obstacle
@@ -331,18 +424,22 @@ impl Planner {
         let hand = self.hand_cov();
         self.sources.clear();
         for o in obstacles {
+            let cov = self.obstacle_cov(o);
             // PSD plus the hand extent is SPD; with a zero extent and a singular estimate fall
             // back to a 1 mm deviation rather than dividing by zero.
-            let cov_inv = spd_inverse(&(o.cov + hand))
-                .or_else(|| spd_inverse(&(o.cov + Matrix3::identity() * 1e-6)))
+            let cov_inv = spd_inverse(&(cov + hand))
+                .or_else(|| spd_inverse(&(cov + Matrix3::identity() * 1e-6)))
                 .unwrap_or_else(|| Matrix3::identity() * 1e6);
             self.sources.push(RepulsionSource {
                 mean: o.mean,
                 cov_inv,
+                velocity: o.velocity,
             });
         }
+        let av = &self.cfg.avoidance;
+        let across = av.enabled.then_some(av.min_hand_speed_mps);
         for (f, x) in self.forces.iter_mut().zip(&self.displaced) {
-            *f = self.cfg.repulsion.force(x, &self.sources);
+            *f = self.cfg.repulsion.force(x, &self.sources, across);
         }
     }
 
@@ -403,7 +500,7 @@ impl Planner {
             } else {
                 self.ahead.push(Prepared {
                     mean: o.mean,
-                    cov: o.cov,
+                    cov: self.obstacle_cov(o),
                 });
             }
         }
@@ -420,20 +517,63 @@ impl Planner {
         behind
     }
 
-    /// Eq. (9): `alpha_hat` from the robot's state and the lookahead.
-    fn speed_scale(&self) -> f64 {
-        speed_scale(
-            self.hmm.advance(),
-            self.hmm.state(),
-            self.cfg.lookahead_states,
-            self.cfg.alpha_stop_below,
-        )
+    /// Eq. (9): `alpha_hat` from the robot's state and the lookahead (the paper's worst case
+    /// over a window of states), or graded over the states by the robot's progress `u`
+    /// (avoidance, `docs/design.md` §9).
+    fn speed_scale(&self, u: f64) -> f64 {
+        let av = &self.cfg.avoidance;
+        let alpha_hat = if av.enabled {
+            graded_speed_scale(
+                self.hmm.advance(),
+                self.gmm.greville(),
+                u,
+                av.fade_in_states,
+                av.fade_out_states,
+            )
+        } else {
+            speed_scale(
+                self.hmm.advance(),
+                self.hmm.state(),
+                self.cfg.lookahead_states,
+                self.cfg.alpha_stop_below,
+            )
+        };
+        if alpha_hat < self.cfg.alpha_stop_below {
+            0.0
+        } else {
+            alpha_hat
+        }
     }
 
-    /// Eq. (10b) and the rate limits: the new `alpha` from `alpha_hat` and the outer cap;
-    /// returns its rate of change.
-    fn blend_alpha(&mut self, alpha_hat: f64, alpha_cap: f64, dt: f64) -> f64 {
-        let target = blend_alpha(alpha_hat, self.cfg.xi).min(alpha_cap.clamp(0.0, 1.0));
+    /// The curve's velocity at `alpha = 1` where the robot is (m/s).
+    fn path_velocity(&self) -> Vector3<f64> {
+        let rates = self.phase.rates(1.0, 0.0);
+        let s = self.direction.s_of_u(rates.u);
+        let b = self.basis.eval_basis(s);
+        let mut dp = Vector3::zeros();
+        for r in 0..ORDER {
+            dp += self.displaced[b.first + r] * b.values[1][r];
+        }
+        dp * (self.direction.sign() * rates.du)
+    }
+
+    /// The stopping-distance rule (§9); 1 without avoidance.
+    fn separation_scale(&self) -> f64 {
+        let av = &self.cfg.avoidance;
+        if !av.enabled || self.hand.is_empty() || self.out.done {
+            return 1.0;
+        }
+        let v_path = self.path_velocity();
+        let x = self.out.position;
+        separation_scale(&self.hand, &x, &self.out.velocity, &v_path, av)
+    }
+
+    /// Eq. (10b) and the rate limits: the new `alpha` from `alpha_hat`, the stopping-distance
+    /// scale and the outer cap; returns its rate of change.
+    fn blend_alpha(&mut self, alpha_hat: f64, alpha_sep: f64, alpha_cap: f64, dt: f64) -> f64 {
+        let target = blend_alpha(alpha_hat, self.cfg.xi)
+            .min(blend_alpha(alpha_sep, self.cfg.xi))
+            .min(alpha_cap.clamp(0.0, 1.0));
         let prev = self.alpha;
         self.alpha = if target < prev {
             target.max(prev - self.cfg.alpha_fall_per_s * dt)
@@ -471,6 +611,45 @@ impl Planner {
         (rates, pass, all_done)
     }
 
+    /// The evasion offset and the guard (§9) on the curve point `c` (velocity `v`,
+    /// acceleration `a`): the commanded point, velocity and acceleration.
+    fn evade(
+        &mut self,
+        c: Vector3<f64>,
+        v: Vector3<f64>,
+        a: Vector3<f64>,
+        dt: f64,
+    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let av = self.cfg.avoidance;
+        let share = self.deformation_share();
+        if !av.enabled || share == 0.0 {
+            return (c, v, a);
+        }
+        let now = self
+            .hand
+            .iter()
+            .find(|h| h.horizon_s == 0.0)
+            .or(self.hand.first())
+            .copied();
+        let strength = if av.evade { share } else { 0.0 };
+        self.evasion.retarget(&c, now.as_ref(), strength, &av);
+        self.evasion.advance(&c, &v, dt, &av);
+        // The guard's braking envelope on the whole command (curve and offset): the velocity
+        // it removes is taken out of the offset's, so the command slides round the hand.
+        let e = &mut self.evasion;
+        let prev = self.out.position;
+        let mut vel = v + e.velocity;
+        let near = self.hand.iter().filter(|h| h.horizon_s <= 0.1);
+        let removed = guard(near, &prev, &mut vel, av.guard_m, av.brake_decel_mps2);
+        if removed != Vector3::zeros() {
+            let dv = -removed;
+            e.offset += dv * dt;
+            e.velocity += dv;
+            e.acceleration += dv / dt;
+        }
+        (c + e.offset, vel, a + e.acceleration)
+    }
+
     /// The deformed, time-scaled curve and its time derivatives, including the motion of the
     /// control points: `p = Σ P_j β_j(s)`, `ṗ = Σ P_j β_j' ṡ + Σ ḋ_j β_j`, and so on.
     fn output(
@@ -497,6 +676,8 @@ impl Planner {
             v += pj * (b1 * sd) + st.v * b0;
             a += pj * (b2 * sd * sd + b1 * sdd) + st.v * (2.0 * b1 * sd) + st.a * b0;
         }
+        let (p, v, a) = self.evade(p, v, a, dt);
+        let states = self.dynamics.states();
         let out = &mut self.out;
         out.time += dt;
         out.position = p;
@@ -508,6 +689,7 @@ impl Planner {
         out.done = all_done;
         out.alpha = self.alpha;
         out.alpha_hat = alpha_hat;
+        out.offset = self.evasion.offset;
         out.state = self.direction.point_of_state(k_robot, n);
         for (d, st) in out.displacements.iter_mut().zip(states) {
             *d = st.d;

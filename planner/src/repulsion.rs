@@ -51,6 +51,9 @@ pub struct RepulsionSource {
     pub mean: Vector3<f64>,
     /// `(Sigma_obs + sigma_h² I)^-1`.
     pub cov_inv: Matrix3<f64>,
+    /// The hand's velocity (m/s): with `across_above` set, a point ahead of a hand moving
+    /// faster than it is pushed across the motion ([`crate::avoidance::repulsion_direction`]).
+    pub velocity: Vector3<f64>,
 }
 
 impl RepulsionConfig {
@@ -64,8 +67,15 @@ impl RepulsionConfig {
         }
     }
 
-    /// Force on the displaced point `x` from the worst of `sources` (zero if there are none).
-    pub fn force(&self, x: &Vector3<f64>, sources: &[RepulsionSource]) -> Vector3<f64> {
+    /// Force on the displaced point `x` from the worst of `sources` (zero if there are none),
+    /// pointing from the source to `x` (eq. 5), or across the source's motion when it moves
+    /// faster than `across_above` (m/s; `None`: always radial, the paper's).
+    pub fn force(
+        &self,
+        x: &Vector3<f64>,
+        sources: &[RepulsionSource],
+        across_above: Option<f64>,
+    ) -> Vector3<f64> {
         let mut best: Option<(f64, &RepulsionSource)> = None;
         for src in sources {
             let d2 = mahalanobis_sq(x, &src.mean, &src.cov_inv);
@@ -83,9 +93,14 @@ impl RepulsionConfig {
         if mag == 0.0 {
             return Vector3::zeros();
         }
-        let e = x - src.mean;
-        let norm = e.norm();
-        let dir = if norm > 1e-9 { e / norm } else { Vector3::z() };
+        let dir = match across_above {
+            Some(v) => crate::avoidance::repulsion_direction(x, &src.mean, &src.velocity, v),
+            None => {
+                let e = x - src.mean;
+                let norm = e.norm();
+                if norm > 1e-9 { e / norm } else { Vector3::z() }
+            }
+        };
         dir * mag
     }
 }
@@ -98,13 +113,18 @@ mod tests {
         RepulsionSource {
             mean,
             cov_inv: Matrix3::identity() / (sigma * sigma),
+            velocity: Vector3::zeros(),
         }
     }
 
     #[test]
     fn points_away_with_chi_over_dm() {
         let r = RepulsionConfig::default();
-        let f = r.force(&Vector3::new(0.1, 0.0, 0.0), &[src(Vector3::zeros(), 0.05)]);
+        let f = r.force(
+            &Vector3::new(0.1, 0.0, 0.0),
+            &[src(Vector3::zeros(), 0.05)],
+            None,
+        );
         assert!((f - Vector3::new(r.chi / 2.0, 0.0, 0.0)).norm() < 1e-12);
     }
 
@@ -114,7 +134,7 @@ mod tests {
         assert_eq!(r.magnitude(0.0), r.chi / r.d_min);
         assert_eq!(r.magnitude(r.d_cut + 1e-9), 0.0);
         assert!(r.magnitude(r.d_cut) > 0.0);
-        let f = r.force(&Vector3::zeros(), &[src(Vector3::zeros(), 0.05)]);
+        let f = r.force(&Vector3::zeros(), &[src(Vector3::zeros(), 0.05)], None);
         assert_eq!(f, Vector3::z() * (r.chi / r.d_min));
     }
 
@@ -123,8 +143,8 @@ mod tests {
         let r = RepulsionConfig::default();
         let near = src(Vector3::new(0.0, -0.1, 0.0), 0.05);
         let far = src(Vector3::new(0.2, 0.0, 0.0), 0.05);
-        let f = r.force(&Vector3::zeros(), &[far, near]);
+        let f = r.force(&Vector3::zeros(), &[far, near], None);
         assert!(f[1] > 0.0 && f[0].abs() < 1e-12);
-        assert_eq!(r.force(&Vector3::zeros(), &[]), Vector3::zeros());
+        assert_eq!(r.force(&Vector3::zeros(), &[], None), Vector3::zeros());
     }
 }

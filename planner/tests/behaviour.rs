@@ -7,10 +7,8 @@ use planner::{ObstaclePoint, Planner, PlannerConfig, PlannerError, RobotInput, T
 const DT: f64 = 1e-3;
 
 fn hand(x: f64, y: f64, z: f64) -> ObstaclePoint {
-    ObstaclePoint {
-        mean: Vector3::new(x, y, z),
-        cov: Matrix3::identity() * 1e-4, // 1 cm perception uncertainty
-    }
+    // 1 cm perception uncertainty
+    ObstaclePoint::still(Vector3::new(x, y, z), Matrix3::identity() * 1e-4)
 }
 
 fn planner(xi: f64) -> Planner {

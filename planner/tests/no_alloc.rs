@@ -46,6 +46,9 @@ fn exercise(state_source: StateSource) {
         .map(|k| ObstaclePoint {
             mean: Vector3::new(0.55, -0.1 + 0.02 * k as f64, 0.38),
             cov: Matrix3::identity() * 1e-4,
+            velocity: Vector3::new(0.0, 0.4, 0.0),
+            horizon_s: 0.05 * k as f64,
+            age_s: 0.04,
         })
         .collect();
     let mut ee = p.last().position;

@@ -6,7 +6,8 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use panda::to_matrix;
 use serde::{Deserialize, Serialize};
 
-use crate::limits::{Limits, Motion, SecondOrderFilter, Target};
+use crate::joints::JointMap;
+use crate::limits::{Bounds, Limits, Motion, SecondOrderFilter, Target};
 use crate::ruckig_filter::RuckigFilter;
 use crate::ssm::{SsmConfig, SsmVerdict};
 
@@ -21,6 +22,11 @@ pub enum FilterKind {
     Ruckig,
 }
 
+/// Lower corner of the default workspace box (m).
+pub const WORKSPACE_MIN: [f64; 3] = [0.30, -0.36, 0.18];
+/// Upper corner of the default workspace box (m).
+pub const WORKSPACE_MAX: [f64; 3] = [0.60, 0.36, 0.50];
+
 /// Bridge parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -33,6 +39,11 @@ pub struct BridgeConfig {
     pub limits: Limits,
     /// The limits must stay at most `(1 − panda_margin)` of the Panda's.
     pub panda_margin: f64,
+    /// Map each cycle's command through the Jacobian at the measured joints and keep every
+    /// joint's velocity, acceleration and jerk within `joint_margin` of its limit.
+    pub joint_aware: bool,
+    /// Fraction of the joint limits the command may use (joint-aware).
+    pub joint_margin: f64,
     /// A setpoint older than this triggers the watchdog (s).
     pub setpoint_timeout_s: f64,
     /// An obstacle estimate older than this triggers the watchdog (s).
@@ -43,6 +54,10 @@ pub struct BridgeConfig {
     pub workspace_max: [f64; 3],
     /// Speed and separation monitoring.
     pub ssm: SsmConfig,
+    /// With a hand tracked nearer than this to the command, the command never moves towards
+    /// it (m; 0 switches the rule off): the last, 1 kHz line of ISO/TS 15066's rule that the
+    /// robot must not close in on a person.
+    pub guard_m: f64,
 }
 
 impl Default for BridgeConfig {
@@ -52,14 +67,17 @@ impl Default for BridgeConfig {
             omega: 40.0,
             limits: Limits::BRIDGE_DEFAULT,
             panda_margin: 0.5,
+            joint_aware: true,
+            joint_margin: 0.7,
             setpoint_timeout_s: 0.05,
             obstacle_timeout_s: 0.5,
-            // The dexterous region in front of the robot (flange pointing down): far enough
-            // from the base and from full extension that the joint limits hold at the bridge's
-            // Cartesian limits. The adversarial test drives every corner of it.
-            workspace_min: [0.35, -0.32, 0.25],
-            workspace_max: [0.56, 0.32, 0.45],
+            // The region in front of the robot the flange (pointing down) may reach: the
+            // joint-aware limits keep the joints within their limits anywhere in it, and the
+            // adversarial test drives every corner of it.
+            workspace_min: WORKSPACE_MIN,
+            workspace_max: WORKSPACE_MAX,
             ssm: SsmConfig::default(),
+            guard_m: 0.13,
         }
     }
 }
@@ -71,12 +89,27 @@ impl BridgeConfig {
             return Err("bridge.omega must be > 0".into());
         }
         if !(0.0..1.0).contains(&self.panda_margin) {
-            return Err("bridge.panda_margin must be in [0, 1)".into());
+            return Err(format!(
+                "bridge.panda_margin must be in [0, 1), got {}",
+                self.panda_margin
+            ));
+        }
+        if !(self.joint_margin > 0.0 && self.joint_margin <= 1.0) {
+            return Err(format!(
+                "bridge.joint_margin must be in (0, 1], got {}",
+                self.joint_margin
+            ));
         }
         if !self.limits.within_panda(self.panda_margin) {
             return Err(format!(
                 "bridge.limits must be positive and within (1 - panda_margin) = {} of the Panda's (1.7 m/s, 13 m/s², 6500 m/s³)",
                 1.0 - self.panda_margin
+            ));
+        }
+        if !(self.guard_m.is_finite() && (0.0..=1.0).contains(&self.guard_m)) {
+            return Err(format!(
+                "bridge.guard_m must be in [0, 1] m, got {}",
+                self.guard_m
             ));
         }
         for (f, v) in [
@@ -149,6 +182,11 @@ pub struct BridgeCounters {
     pub protective_stops: u64,
     /// Commands that would not have been finite (must stay 0; the last command is held).
     pub non_finite_commands: u64,
+    /// Cycles without a joint map (no joints measured, or a singular arm): the robot is
+    /// braked to rest within the Cartesian limits.
+    pub no_joint_map: u64,
+    /// Cycles in which a hand inside `guard_m` kept the command from moving towards it.
+    pub guarded: u64,
 }
 
 /// Output of one cycle.
@@ -170,6 +208,7 @@ pub struct Bridge {
     cfg: BridgeConfig,
     filter: SecondOrderFilter,
     ruckig: Option<Box<RuckigFilter>>,
+    joints: Option<JointMap>,
     orientation: UnitQuaternion<f64>,
     motion: Motion,
     setpoint: Option<SetpointIn>,
@@ -190,6 +229,7 @@ impl Bridge {
             ruckig: (cfg.filter == FilterKind::Ruckig)
                 .then(|| Box::new(RuckigFilter::new(filter, 1e-3))),
             filter,
+            joints: None,
             orientation: measured.rotation,
             motion,
             setpoint: None,
@@ -224,6 +264,11 @@ impl Bridge {
         &self.out
     }
 
+    /// The joint map of the last cycle (joint-aware, when the joints were known).
+    pub fn joint_map(&self) -> Option<&JointMap> {
+        self.joints.as_ref()
+    }
+
     fn accept(&mut self, sp: &SetpointIn) {
         let finite = sp.stamp.is_finite()
             && sp
@@ -252,12 +297,15 @@ impl Bridge {
         self.setpoint = Some(s);
     }
 
-    /// One 1 ms cycle at time `now` with the newest setpoint and obstacle messages (if any).
+    /// One 1 ms cycle at time `now` with the newest setpoint and obstacle messages (if any)
+    /// and the robot's last measured joints (joint-aware limits; without them the robot is
+    /// braked to rest).
     pub fn cycle(
         &mut self,
         now: f64,
         setpoint: Option<&SetpointIn>,
         obstacle: Option<&ObstacleIn>,
+        joints: Option<&[f64; 7]>,
         dt: f64,
     ) -> &BridgeOutput {
         self.counters.cycles += 1;
@@ -293,14 +341,48 @@ impl Bridge {
                 _ => {}
             }
         }
+        let map = if self.cfg.joint_aware {
+            let prev = self.joints.take();
+            joints
+                .filter(|q| q.iter().all(|v| v.is_finite()))
+                .and_then(|q| {
+                    JointMap::new(q, self.cfg.joint_margin, prev.as_ref(), &self.motion.v, dt)
+                })
+        } else {
+            None
+        };
+        let unmapped = self.cfg.joint_aware && map.is_none();
+        if unmapped {
+            self.counters.no_joint_map += 1;
+        }
+        self.joints = map;
         let target = match (mode, self.setpoint) {
-            (Mode::Tracking, Some(s)) => Target::Track(s.position, s.velocity),
+            (Mode::Tracking, Some(s)) if !unmapped => Target::Track(s.position, s.velocity),
             _ => Target::Stop,
         };
         let scale = ssm.map_or(1.0, |v| v.speed_scale);
+        let no_approach = obstacle
+            .and_then(|o| o.hand)
+            .filter(|h| h.iter().all(|v| v.is_finite()))
+            .map(|h| h - self.motion.p)
+            .filter(|e| e.norm() > 1e-9 && e.norm() < self.cfg.guard_m)
+            .map(|e| e.normalize());
+        if no_approach.is_some() {
+            self.counters.guarded += 1;
+        }
         let next = match self.ruckig.as_mut() {
-            Some(r) => r.step(&self.motion, target, scale, dt),
-            None => self.filter.step(&self.motion, target, scale, dt),
+            Some(r) => r.step(&self.motion, target, scale, self.joints.as_ref(), dt),
+            None => self.filter.step_within(
+                &self.motion,
+                target,
+                scale,
+                &Bounds {
+                    joints: self.joints.as_ref(),
+                    workspace: Some(&(self.cfg.workspace_min, self.cfg.workspace_max)),
+                    no_approach: no_approach.as_ref(),
+                },
+                dt,
+            ),
         };
         if next
             .p

@@ -9,6 +9,7 @@ pub mod backend;
 pub mod bridge;
 #[cfg(feature = "franka")]
 pub mod franka;
+pub mod joints;
 pub mod limits;
 pub mod ruckig_filter;
 pub mod ssm;
@@ -17,5 +18,6 @@ pub use backend::{Backend, BackendError, Measured};
 pub use bridge::{
     Bridge, BridgeConfig, BridgeCounters, BridgeOutput, FilterKind, Mode, ObstacleIn, SetpointIn,
 };
-pub use limits::{Limits, Motion, SecondOrderFilter, Target};
+pub use joints::JointMap;
+pub use limits::{Bounds, Limits, Motion, SecondOrderFilter, Target};
 pub use ssm::{SsmConfig, SsmVerdict};

@@ -15,6 +15,8 @@
 
 use nalgebra::Vector3;
 use panda::TRANS_LIMITS;
+
+use crate::joints::JointMap;
 use serde::{Deserialize, Serialize};
 
 /// Limits of the commanded translation.
@@ -37,15 +39,15 @@ impl Limits {
         j_max: TRANS_LIMITS[2],
     };
 
-    /// Defaults of the bridge: a collaborative speed of 0.5 m/s, 1 m/s² and 250 m/s³. Far
-    /// inside the Panda's Cartesian limits, because the joint limits bind first: with the arm
-    /// folded (EE low and near the base) joint 2's 7.5 rad/s² is reached at about 2 m/s² of
-    /// Cartesian acceleration (found by the adversarial test), so we keep a factor of two. The
-    /// task itself needs about 0.2 m/s².
+    /// Defaults of the bridge: a collaborative speed cap of 0.8 m/s, 6.5 m/s² and 1500 m/s³,
+    /// within half the Panda's Cartesian limits. The joint-aware limits
+    /// ([`crate::joints`]) lower them, direction by direction, wherever a joint would saturate
+    /// (arm folded near the base or stretched out), so braking and evasion use what the arm can
+    /// do where it can. The task itself needs about 0.3 m/s and 0.2 m/s².
     pub const BRIDGE_DEFAULT: Self = Self {
-        v_max: 0.5,
-        a_max: 1.0,
-        j_max: 250.0,
+        v_max: 0.8,
+        a_max: 6.5,
+        j_max: 1500.0,
     };
 
     /// Every limit scaled by `k`.
@@ -115,6 +117,18 @@ pub enum Target {
     Stop,
 }
 
+/// What bounds one cycle's command beyond the Cartesian limits.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Bounds<'a> {
+    /// What the joints allow, direction by direction, at the current configuration.
+    pub joints: Option<&'a JointMap>,
+    /// The workspace box (lower and upper corners): towards each face no faster than the
+    /// command can still stop inside it.
+    pub workspace: Option<&'a ([f64; 3], [f64; 3])>,
+    /// A unit vector the command must not move along (towards a hand inside the guard).
+    pub no_approach: Option<&'a Vector3<f64>>,
+}
+
 /// The critically damped, limit-respecting second-order filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SecondOrderFilter {
@@ -127,12 +141,66 @@ pub struct SecondOrderFilter {
 impl SecondOrderFilter {
     /// One step of `dt` towards `target` with the speed limit scaled by `v_scale ∈ [0, 1]`.
     pub fn step(&self, m: &Motion, target: Target, v_scale: f64, dt: f64) -> Motion {
+        self.step_within(m, target, v_scale, &Bounds::default(), dt)
+    }
+
+    /// [`Self::step`] within the [`Bounds`] of this cycle.
+    pub fn step_within(
+        &self,
+        m: &Motion,
+        target: Target,
+        v_scale: f64,
+        bounds: &Bounds<'_>,
+        dt: f64,
+    ) -> Motion {
+        let Bounds {
+            joints,
+            workspace,
+            no_approach,
+        } = *bounds;
         let Limits {
             v_max,
             a_max,
             j_max,
         } = self.limits;
-        let v_lim = v_max * v_scale.clamp(0.0, 1.0);
+        let v_cap = joints.map_or(v_max, |j| v_max.min(j.curvature_speed(m.v.norm())))
+            * v_scale.clamp(0.0, 1.0);
+        // The limits in direction `d`: the Cartesian ones, or less where a joint would saturate.
+        let a_lim = |d: &Vector3<f64>| joints.map_or(a_max, |j| a_max.min(j.acceleration_along(d)));
+        // Towards a face of the box, no faster than can stop before it (braking at half what
+        // the joints allow along the axis, as the approach of a far setpoint does).
+        let face_speed = |d: &Vector3<f64>| {
+            let Some((lo, hi)) = workspace else {
+                return f64::INFINITY;
+            };
+            let n = d.norm();
+            let mut cap = f64::INFINITY;
+            if n < 1e-12 {
+                return cap;
+            }
+            for i in 0..3 {
+                let c = d[i] / n;
+                if c.abs() < 1e-9 {
+                    continue;
+                }
+                let room = if c > 0.0 {
+                    hi[i] - m.p[i]
+                } else {
+                    m.p[i] - lo[i]
+                };
+                let mut axis = Vector3::zeros();
+                axis[i] = c.signum();
+                let a = 0.5 * a_lim(&axis);
+                cap = cap.min((2.0 * a * room.max(0.0)).sqrt() / c.abs());
+            }
+            cap
+        };
+        let v_lim = |d: &Vector3<f64>| {
+            joints
+                .map_or(v_cap, |j| v_cap.min(j.speed_along(d)))
+                .min(face_speed(d))
+        };
+        let j_lim = |d: &Vector3<f64>| joints.map_or(j_max, |j| j_max.min(j.jerk_along(d)));
         let w = self.omega;
         let mut a = match target {
             Target::Track(p_sp, v_sp) => {
@@ -143,37 +211,51 @@ impl SecondOrderFilter {
                 let e = p_sp - m.p;
                 let dist = e.norm();
                 let pull = if dist > 1e-12 {
-                    e * ((0.5 * w).min((a_max / dist).sqrt()))
+                    e * ((0.5 * w).min((a_lim(&e) / dist).sqrt()))
                 } else {
                     Vector3::zeros()
                 };
-                (clamp_norm(v_sp + pull, v_lim) - m.v) * (2.0 * w)
+                let v_des = v_sp + pull;
+                (clamp_norm(v_des, v_lim(&v_des)) - m.v) * (2.0 * w)
             }
             // Brake along the velocity; the jerk limit below shapes it.
             Target::Stop => -m.v / dt,
         };
-        a = clamp_norm(a, a_max);
-        // Velocity: stay within v_lim next step, and never accelerate outwards faster than can be
-        // undone within the jerk limit before reaching it.
+        a = clamp_norm(a, a_lim(&a));
+        // Velocity: stay within the limit next step, and never accelerate outwards faster than
+        // can be undone within the jerk limit before reaching it.
         let speed = m.v.norm();
         if speed > 1e-12 {
             let dir = m.v / speed;
             let out = a.dot(&dir);
-            let room = (v_lim - speed).max(0.0);
+            let room = (v_lim(&dir) - speed).max(0.0);
             // Taking an outward acceleration `a` back to zero at `j_max dt` per step adds about
             // `a²/(2 j) + 3 a dt / 2` of speed; keep that within the room left.
+            let jd = j_lim(&dir);
             let h = 1.5 * dt;
-            let max_out = j_max * ((h * h + 2.0 * room / j_max).sqrt() - h);
+            let max_out = jd * ((h * h + 2.0 * room / jd).sqrt() - h);
             if out > max_out {
                 a -= dir * (out - max_out);
             }
         }
         let v_next = m.v + a * dt;
-        if v_next.norm() > v_lim {
-            a = clamp_norm((clamp_norm(v_next, v_lim) - m.v) / dt, a_max);
+        let v_next_lim = v_lim(&v_next);
+        if v_next.norm() > v_next_lim {
+            let braking = (clamp_norm(v_next, v_next_lim) - m.v) / dt;
+            a = clamp_norm(braking, a_lim(&braking));
+        }
+        // Never towards `no_approach` (a unit vector to a hand inside the guard distance): the
+        // velocity's component towards it is braked away as fast as the limits allow.
+        if let Some(u) = no_approach {
+            let toward = (m.v + a * dt).dot(u);
+            if toward > 0.0 {
+                a -= u * (toward / dt).min(a_lim(u));
+                a = clamp_norm(a, a_lim(&a));
+            }
         }
         // Jerk.
-        let a = m.a + clamp_norm(a - m.a, j_max * dt);
+        let da = a - m.a;
+        let a = m.a + clamp_norm(da, j_lim(&da) * dt);
         let v = m.v + a * dt;
         // When stopping, land exactly at rest once the velocity is tiny.
         let (v, a) =

@@ -11,6 +11,7 @@
 use nalgebra::Vector3;
 use rsruckig::prelude::*;
 
+use crate::joints::JointMap;
 use crate::limits::{Limits, Motion, SecondOrderFilter, Target};
 
 /// Ruckig on the three translation axes.
@@ -47,13 +48,26 @@ impl RuckigFilter {
         self.fallbacks
     }
 
-    /// One step towards `target` with the speed limit scaled by `v_scale`.
-    pub fn step(&mut self, m: &Motion, target: Target, v_scale: f64, dt: f64) -> Motion {
+    /// One step towards `target` with the speed limit scaled by `v_scale`, the limits also
+    /// bounded by what the joints allow in every direction (`joints`).
+    pub fn step(
+        &mut self,
+        m: &Motion,
+        target: Target,
+        v_scale: f64,
+        joints: Option<&JointMap>,
+        dt: f64,
+    ) -> Motion {
         let Limits {
-            v_max,
-            a_max,
-            j_max,
+            mut v_max,
+            mut a_max,
+            mut j_max,
         } = self.fallback.limits;
+        if let Some(map) = joints {
+            let (v, a, j) = map.isotropic();
+            let v = v.min(map.curvature_speed(m.v.norm()));
+            (v_max, a_max, j_max) = (v_max.min(v), a_max.min(a), j_max.min(j));
+        }
         let k = 1.0 / 3f64.sqrt();
         let v_lim = v_max * v_scale.clamp(0.0, 1.0) * k;
         let inp = &mut self.input;
@@ -99,7 +113,11 @@ impl RuckigFilter {
             }
             _ => {
                 self.fallbacks += 1;
-                self.fallback.step(m, target, v_scale, dt)
+                let bounds = crate::limits::Bounds {
+                    joints,
+                    ..Default::default()
+                };
+                self.fallback.step_within(m, target, v_scale, &bounds, dt)
             }
         }
     }

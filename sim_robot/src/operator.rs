@@ -105,6 +105,29 @@ pub enum HandMotion {
         /// Hold at the closest point (s).
         hold_s: f64,
     },
+    /// A reach placed in the anchor's frame (`[along the path, across it, up]`, m): the hand
+    /// appears at `from_m`, moves to `to_m` in one minimum-jerk motion (peak speed
+    /// 1.875 × distance / `move_time_s`, at most 2.5 m/s), holds, and goes back to `from_m` in
+    /// `leave_s` before it leaves. A target on the far side of the path makes the hand pass
+    /// through the anchor at its peak speed.
+    Reach {
+        /// Path parameter of the anchor.
+        at_s: f64,
+        /// Where the hand appears (anchor frame, m).
+        from_m: [f64; 3],
+        /// Where the reach ends (anchor frame, m).
+        to_m: [f64; 3],
+        /// When it appears (s).
+        start_s: f64,
+        /// Duration of the reach (s).
+        move_time_s: f64,
+        /// Hold at the target (s).
+        #[serde(default)]
+        hold_s: f64,
+        /// Duration of the way back (s).
+        #[serde(default = "default_leave")]
+        leave_s: f64,
+    },
     /// Minimum-jerk reaches between random targets in a box.
     RandomReaching {
         /// Seed of the targets and durations.
@@ -145,6 +168,14 @@ fn default_span() -> f64 {
 fn default_dart() -> f64 {
     0.4
 }
+fn default_leave() -> f64 {
+    0.8
+}
+
+/// Peak speed of a minimum-jerk motion over `distance` in `time`: 1.875 × the mean speed.
+pub const MIN_JERK_PEAK: f64 = 1.875;
+/// The fastest reach a scenario may script (m/s).
+pub const MAX_REACH_MPS: f64 = 2.5;
 fn one() -> f64 {
     1.0
 }
@@ -357,7 +388,8 @@ impl HandMotion {
             | HandMotion::SuddenFront { at_s, .. }
             | HandMotion::RestOnPath { at_s, .. }
             | HandMotion::Crossing { at_s, .. }
-            | HandMotion::ApproachRetreat { at_s, .. } => Some(*at_s),
+            | HandMotion::ApproachRetreat { at_s, .. }
+            | HandMotion::Reach { at_s, .. } => Some(*at_s),
             _ => None,
         }
     }
@@ -483,6 +515,47 @@ impl HandMotion {
                     (t1, near, e),
                     (t2, near, e),
                     (t2 + move_time_s, far, e),
+                ]
+            }
+            HandMotion::Reach {
+                at_s,
+                from_m,
+                to_m,
+                start_s,
+                move_time_s,
+                hold_s,
+                leave_s,
+            } => {
+                in_unit("at_s", at_s)?;
+                if !from_m.iter().chain(&to_m).all(|v| v.is_finite()) {
+                    return Err(HandError::Field {
+                        field: "from_m",
+                        reason: "from_m and to_m must be finite".into(),
+                    });
+                }
+                non_negative("start_s", start_s)?;
+                positive("move_time_s", move_time_s)?;
+                non_negative("hold_s", hold_s)?;
+                positive("leave_s", leave_s)?;
+                let place =
+                    |o: [f64; 3]| anchor.point + anchor.tangent * o[0] + side * o[1] + up * o[2];
+                let (a, b) = (place(from_m), place(to_m));
+                let peak = MIN_JERK_PEAK * (b - a).norm() / move_time_s;
+                if peak > MAX_REACH_MPS {
+                    return Err(HandError::Field {
+                        field: "move_time_s",
+                        reason: format!(
+                            "the reach would peak at {peak:.2} m/s; a hand reaches at most at {MAX_REACH_MPS} m/s"
+                        ),
+                    });
+                }
+                let t1 = start_s + move_time_s;
+                let t2 = t1 + hold_s;
+                vec![
+                    (start_s, a, e),
+                    (t1, b, e),
+                    (t2, b, e),
+                    (t2 + leave_s, a, e),
                 ]
             }
             HandMotion::RandomReaching {

@@ -59,6 +59,7 @@ struct Harness {
     t: f64,
     obstacle_quiet: u16,
     last: robot_bridge::Motion,
+    q: [f64; 7],
 }
 
 const DT: f64 = 1e-3;
@@ -66,8 +67,8 @@ const DT: f64 = 1e-3;
 impl Harness {
     fn new(cfg: BridgeConfig) -> Self {
         let mut robot = SimBackend::new(PandaConfig::default());
-        let start = robot.read().unwrap().pose;
-        let bridge = Bridge::new(cfg, &start).unwrap();
+        let start = robot.read().unwrap();
+        let bridge = Bridge::new(cfg, &start.pose).unwrap();
         let last = bridge.last().motion;
         Self {
             robot,
@@ -75,6 +76,7 @@ impl Harness {
             t: 0.0,
             obstacle_quiet: 0,
             last,
+            q: start.q,
         }
     }
 
@@ -96,7 +98,9 @@ impl Harness {
                 hand: None,
             })
         };
-        let out = *self.bridge.cycle(t, setpoint.as_ref(), obs.as_ref(), DT);
+        let out = *self
+            .bridge
+            .cycle(t, setpoint.as_ref(), obs.as_ref(), Some(&self.q), DT);
         prop_assert!(out.o_t_ee.iter().all(|v| v.is_finite()));
         let (m, lim) = (out.motion, Limits::PANDA);
         prop_assert!(m.v.norm() <= lim.v_max);
@@ -106,9 +110,11 @@ impl Harness {
         let v_fd = (m.p - self.last.p) / DT;
         prop_assert!(v_fd.norm() <= lim.v_max);
         self.last = m;
-        self.robot
+        self.q = self
+            .robot
             .write(&out.o_t_ee)
-            .map_err(|e| TestCaseError::fail(format!("robot: {e}")))?;
+            .map_err(|e| TestCaseError::fail(format!("robot: {e}")))?
+            .q;
         Ok(())
     }
 }

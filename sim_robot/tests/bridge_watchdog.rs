@@ -33,10 +33,13 @@ static GLOBAL: Counting = Counting;
 const DT: f64 = 1e-3;
 
 /// Drive at constant velocity `v` along y through the middle of the workspace; then cut the
-/// chosen stream and measure the stop.
-fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64) {
+/// chosen stream and measure the stop: the speed, the time and distance to rest, and the
+/// deceleration and jerk the joints allowed along the motion when the stream was cut.
+fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
     let mut robot = SimBackend::new(PandaConfig::default());
-    let start = robot.read().unwrap().pose;
+    let start_m = robot.read().unwrap();
+    let start = start_m.pose;
+    let mut q = start_m.q;
     let mut bridge = Bridge::new(BridgeConfig::default(), &start).unwrap();
     let lim = bridge.config().limits;
     // Go to the start of the line first.
@@ -55,9 +58,10 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64) {
                 stamp: t,
                 hand: None,
             }),
+            Some(&q),
             DT,
         );
-        robot.write(&out.o_t_ee).unwrap();
+        q = robot.write(&out.o_t_ee).unwrap().q;
     }
     let v = Vector3::new(0.0, 0.25, 0.0);
     let mut sp = a;
@@ -75,12 +79,16 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64) {
                 stamp: t,
                 hand: None,
             }),
+            Some(&q),
             DT,
         );
-        robot.write(&out.o_t_ee).unwrap();
+        q = robot.write(&out.o_t_ee).unwrap().q;
     }
     let v0 = bridge.last().motion.v.norm();
     assert!((v0 - 0.25).abs() < 0.005, "cruising at {v0}");
+    let map = bridge.joint_map().expect("joint-aware");
+    let a_eff = lim.a_max.min(map.acceleration_along(&v));
+    let j_eff = lim.j_max.min(map.jerk_along(&v));
     let mut fired = None;
     let mut last = bridge.last().motion;
     for k in 0..3000 {
@@ -97,10 +105,11 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64) {
             stamp: t,
             hand: None,
         });
-        let out = *bridge.cycle(t, spi.as_ref(), obs.as_ref(), DT);
-        robot
+        let out = *bridge.cycle(t, spi.as_ref(), obs.as_ref(), Some(&q), DT);
+        q = robot
             .write(&out.o_t_ee)
-            .expect("the stop stays within the robot's limits");
+            .expect("the stop stays within the robot's limits")
+            .q;
         let m = out.motion;
         assert!(m.v.norm() <= lim.v_max * (1.0 + 1e-6) && m.a.norm() <= lim.a_max * (1.0 + 1e-9));
         assert!((m.a - last.a).norm() / DT <= lim.j_max * (1.0 + 1e-9));
@@ -111,7 +120,7 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64) {
         if let Some((k0, p0)) = fired
             && m.v.norm() == 0.0
         {
-            return (v0, (k - k0) as f64 * DT, (m.p - p0).norm());
+            return (v0, (k - k0) as f64 * DT, (m.p - p0).norm(), a_eff, j_eff);
         }
     }
     panic!("never stopped");
@@ -121,10 +130,13 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64) {
 fn stale_streams_stop_the_robot_within_what_the_limits_allow() {
     let lim = Limits::BRIDGE_DEFAULT;
     for cut_setpoints in [true, false] {
-        let (v0, time, dist) = stop_after_cut(cut_setpoints);
-        // Braking at a_max with jerk-limited ramps: v/a + a/j, and v²/(2a) + v a/j.
-        let t_bound = v0 / lim.a_max + lim.a_max / lim.j_max + 0.01;
-        let d_bound = v0 * v0 / (2.0 * lim.a_max) + v0 * lim.a_max / lim.j_max + 0.002;
+        let (v0, time, dist, a, j) = stop_after_cut(cut_setpoints);
+        assert!(a <= lim.a_max && j <= lim.j_max);
+        // Braking at the deceleration the joints allow (at most a_max) with jerk-limited
+        // ramps: v/a + a/j, and v²/(2a) + v a/j (10 % for the change of configuration).
+        let t_bound = 1.1 * (v0 / a + a / j) + 0.01;
+        let d_bound = 1.1 * (v0 * v0 / (2.0 * a) + v0 * a / j) + 0.002;
+        eprintln!("stop from {v0} m/s at {a:.2} m/s², {j:.0} m/s³: {time} s, {dist} m");
         assert!(time <= t_bound, "stop took {time} s > {t_bound} s");
         assert!(dist <= d_bound, "stop took {dist} m > {d_bound} m");
     }
@@ -133,7 +145,9 @@ fn stale_streams_stop_the_robot_within_what_the_limits_allow() {
 #[test]
 fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
     let mut robot = SimBackend::new(PandaConfig::default());
-    let start = robot.read().unwrap().pose;
+    let start_m = robot.read().unwrap();
+    let start = start_m.pose;
+    let mut q = start_m.q;
     let mut bridge = Bridge::new(BridgeConfig::default(), &start).unwrap();
     let target = Vector3::new(0.45, 0.1, 0.3);
     let mut t = 0.0;
@@ -151,10 +165,10 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
             stamp: t,
             hand: None,
         });
-        let out = bridge.cycle(t, sp.as_ref(), obs.as_ref(), DT);
+        let out = bridge.cycle(t, sp.as_ref(), obs.as_ref(), Some(&q), DT);
         modes[(out.mode == Mode::Tracking) as usize] += 1;
         let o = out.o_t_ee;
-        robot.write(&o).unwrap();
+        q = robot.write(&o).unwrap().q;
     }
     let allocations = COUNT.with(|c| c.get()) - before;
     assert_eq!(
@@ -172,7 +186,9 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
 #[test]
 fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
     let mut robot = SimBackend::new(PandaConfig::default());
-    let start = robot.read().unwrap().pose;
+    let start_m = robot.read().unwrap();
+    let start = start_m.pose;
+    let mut q = start_m.q;
     let cfg = BridgeConfig {
         filter: robot_bridge::FilterKind::Ruckig,
         ..BridgeConfig::default()
@@ -205,15 +221,19 @@ fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
                 stamp: t,
                 hand: None,
             }),
+            Some(&q),
             DT,
         );
-        if let Err(e) = robot.write(&out.o_t_ee) {
-            panic!(
-                "k {k}: {e}: {:?} last {:?} q {:?}",
-                out.motion,
-                last,
-                robot.panda().state().dq
-            );
+        match robot.write(&out.o_t_ee) {
+            Ok(m) => q = m.q,
+            Err(e) => {
+                panic!(
+                    "k {k}: {e}: {:?} last {:?} q {:?}",
+                    out.motion,
+                    last,
+                    robot.panda().state().dq
+                );
+            }
         }
         let m = out.motion;
         assert!(m.v.norm() <= lim.v_max * (1.0 + 1e-6), "{}", m.v.norm());

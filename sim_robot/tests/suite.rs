@@ -1,5 +1,7 @@
 //! The shipped scenario suite loads, covers every scripted motion, random reaching, replay and
-//! the paper's two snapshot situations, and every hand leaves the cell in the end.
+//! the paper's two snapshot situations plus the harder half (fast reaches, darts, hands through
+//! the EE's position, hands resting close to the path), and every hand leaves the cell in the
+//! end, at human speeds (at most 2 m/s).
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -16,7 +18,7 @@ fn suite() -> Vec<(std::path::PathBuf, Scenario)> {
 #[test]
 fn the_default_suite_covers_every_motion() {
     let s = suite();
-    assert!(s.len() >= 12, "{} scenarios", s.len());
+    assert!(s.len() >= 26, "{} scenarios", s.len());
     let kinds: BTreeSet<&str> = s
         .iter()
         .map(|(_, sc)| match sc.hand {
@@ -28,9 +30,10 @@ fn the_default_suite_covers_every_motion() {
             HandMotion::ApproachRetreat { .. } => "approach-retreat",
             HandMotion::RandomReaching { .. } => "random-reaching",
             HandMotion::Replay { .. } => "replay",
+            HandMotion::Reach { .. } => "reach",
         })
         .collect();
-    assert_eq!(kinds.len(), 8, "{kinds:?}");
+    assert_eq!(kinds.len(), 9, "{kinds:?}");
     let names: BTreeSet<&str> = s.iter().map(|(_, sc)| sc.name.as_str()).collect();
     assert!(
         names.contains("hand-above-ee") && names.contains("sudden-front"),

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use nodes::stages::controllers::Controller;
 use sim_robot::scenario::Scenario;
 
@@ -33,11 +33,25 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Use only these scenarios: "odd" or "even" file positions (the tune/report split).
+    #[arg(long)]
+    pub split: Option<String>,
+    /// Also print every scenario's figures (after the summary table).
+    #[arg(long)]
+    pub per_scenario: bool,
+    /// Replace a planner parameter in every scenario (repeatable), by the names `hrc tune`
+    /// takes, e.g. `--set avoidance.enabled=0` for the paper's method alone.
+    #[arg(long = "set", value_name = "NAME=VALUE", value_parser = crate::harness::tune::parse_assignment)]
+    pub sets: Vec<(String, f64)>,
 }
 
 /// Evaluate and print the table.
 pub fn run(a: Args) -> Result<()> {
-    let scenarios = Scenario::load_suite(&a.suite)?;
+    let mut scenarios = super::split(Scenario::load_suite(&a.suite)?, a.split.as_deref())?;
+    for (path, sc) in scenarios.iter_mut() {
+        crate::harness::tune::apply(&mut sc.planner, &a.sets)
+            .with_context(|| path.display().to_string())?;
+    }
     anyhow::ensure!(
         !scenarios.is_empty(),
         "no scenario files in {}",
@@ -45,8 +59,13 @@ pub fn run(a: Args) -> Result<()> {
     );
     let configs = eval::expand(&a.controller, &a.xi, a.ssm)?;
     let mut rows = Vec::new();
+    let mut scenario_rows = Vec::new();
     for cfg in configs {
-        let row = eval::evaluate(&scenarios, cfg, a.seeds, a.threads)?;
+        let runs = eval::evaluate_runs(&scenarios, cfg, a.seeds, a.threads)?;
+        let row = eval::aggregate(cfg, &runs);
+        if a.per_scenario {
+            scenario_rows.extend(eval::per_scenario(&scenarios, cfg, a.seeds, &runs));
+        }
         tracing::info!(
             controller = row.controller,
             xi = row.xi,
@@ -55,10 +74,17 @@ pub fn run(a: Args) -> Result<()> {
         );
         rows.push(row);
     }
-    if a.json {
+    if a.json && a.per_scenario {
+        let v = serde_json::json!({ "rows": rows, "scenarios": scenario_rows });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else if a.json {
         println!("{}", serde_json::to_string_pretty(&rows)?);
     } else {
         print!("{}", eval::table(&rows));
+        if a.per_scenario {
+            println!();
+            print!("{}", eval::scenario_table(&scenario_rows));
+        }
     }
     Ok(())
 }

@@ -53,6 +53,10 @@ pub struct Args {
     /// Write trace.csv and Figure 9 style plots (SVG) into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace a planner parameter (repeatable), by the names `hrc tune` takes, e.g.
+    /// `--set avoidance.clear_m=0.2`.
+    #[arg(long = "set", value_name = "NAME=VALUE", value_parser = crate::harness::tune::parse_assignment)]
+    pub sets: Vec<(String, f64)>,
 }
 
 /// Run the scenario and print its metrics.
@@ -61,6 +65,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(c) = a.camera {
         sc.camera.source = c.into();
     }
+    crate::harness::tune::apply(&mut sc.planner, &a.sets)?;
     let opts = sim::SimOptions {
         controller: a.controller,
         xi: a.xi,

@@ -63,6 +63,10 @@ pub struct Row {
     pub runs: usize,
     /// Encounters, all runs.
     pub encounters: u32,
+    /// Robot-caused encounters, all runs.
+    pub robot_caused: u32,
+    /// Robot-caused encounters over all encounters (%).
+    pub robot_caused_pct: Option<f64>,
     /// rho over all encounters (%).
     pub rho_pct: Option<f64>,
     /// ΔL mean.
@@ -180,12 +184,70 @@ pub fn evaluate(
     seeds: u64,
     threads: usize,
 ) -> Result<Row> {
+    Ok(aggregate(cfg, &evaluate_runs(suite, cfg, seeds, threads)?))
+}
+
+/// The runs of [`evaluate`], scenario by scenario (`seeds` consecutive runs each).
+pub fn evaluate_runs(
+    suite: &[(PathBuf, Scenario)],
+    cfg: Config,
+    seeds: u64,
+    threads: usize,
+) -> Result<Vec<sim::SimRun>> {
     let jobs: Vec<(usize, Job)> = jobs(suite.len(), cfg, seeds)
         .into_iter()
         .map(|j| (0, j))
         .collect();
-    let runs = run_jobs(&[suite], &jobs, threads, &|_| {})?;
-    Ok(aggregate(cfg, &runs))
+    run_jobs(&[suite], &jobs, threads, &|_| {})
+}
+
+/// One configuration on one scenario, over its seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScenarioRow {
+    /// Scenario name.
+    pub scenario: String,
+    /// The aggregate over the scenario's seeds.
+    pub row: Row,
+}
+
+/// Per-scenario aggregates of [`evaluate_runs`]' output.
+pub fn per_scenario(
+    suite: &[(PathBuf, Scenario)],
+    cfg: Config,
+    seeds: u64,
+    runs: &[sim::SimRun],
+) -> Vec<ScenarioRow> {
+    suite
+        .iter()
+        .zip(runs.chunks(seeds.max(1) as usize))
+        .map(|((_, sc), r)| ScenarioRow {
+            scenario: sc.name.clone(),
+            row: aggregate(cfg, r),
+        })
+        .collect()
+}
+
+/// A Markdown table of per-scenario rows: safety and productivity side by side.
+pub fn scenario_table(rows: &[ScenarioRow]) -> String {
+    let mut s = String::from(
+        "| scenario | controller | xi | encounters | rho (%) | robot-caused | min dist (m) | time overhead (%) | passed (%) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.0} |\n",
+            r.scenario,
+            r.row.controller,
+            opt(r.row.xi, 2),
+            r.row.encounters,
+            opt(r.row.rho_pct, 1),
+            r.row.robot_caused,
+            opt(r.row.min_distance_m, 3),
+            r.row.time_overhead_pct,
+            r.row.passed_pct,
+        );
+    }
+    s
 }
 
 /// Aggregate the runs of one configuration. `speedup` is the real-time factor per core:
@@ -194,6 +256,7 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
     let simulated: f64 = runs.iter().map(|r| r.simulated_s).sum();
     let encounters: u32 = runs.iter().map(|r| r.metrics.encounters).sum();
     let safe: u32 = runs.iter().map(|r| r.metrics.safe_encounters).sum();
+    let robot_caused: u32 = runs.iter().map(|r| r.metrics.robot_caused).sum();
     let dl: Vec<f64> = runs.iter().map(|r| r.metrics.delta_l).collect();
     let stops: Vec<f64> = runs
         .iter()
@@ -219,6 +282,8 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
         ssm: cfg.ssm,
         runs: runs.len(),
         encounters,
+        robot_caused,
+        robot_caused_pct: (encounters > 0).then(|| 100.0 * robot_caused as f64 / encounters as f64),
         rho_pct: (encounters > 0).then(|| 100.0 * safe as f64 / encounters as f64),
         delta_l_mean: dlm,
         delta_l_sd: dls,
@@ -240,21 +305,40 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
     }
 }
 
-/// A Markdown table of rows.
+/// A Markdown table of rows. When an `ssm-stop` row is among them, every row's time overhead
+/// is also given relative to that row's (same monitor setting): the stop-only baseline is what
+/// a controller has to beat on productivity.
 pub fn table(rows: &[Row]) -> String {
+    let ssm_overhead = |ssm: bool| {
+        rows.iter()
+            .find(|r| r.controller == "ssm-stop" && r.ssm == ssm)
+            .map(|r| r.time_overhead_pct)
+    };
+    let relative = rows.iter().any(|r| r.controller == "ssm-stop");
     let mut s = String::from(
-        "| controller | xi | SSM | runs | encounters | rho (%) | ΔL | T_stop (s) | T_comp (µs) | completed (%) | passed (%) | time overhead (%) | min dist (m) | limit viol. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| controller | xi | SSM | runs | encounters | rho (%) | robot-caused | ΔL | T_stop (s) | T_comp (µs) | completed (%) | passed (%) | time overhead (%) |",
     );
+    if relative {
+        s += " overhead / ssm-stop's |";
+    }
+    s += " min dist (m) | limit viol. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|";
+    if relative {
+        s += "---|";
+    }
+    s += "---|---|\n";
     for r in rows {
         let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {:.3} ± {:.3} | {} | {:.2} ± {:.2} | {:.0} | {:.0} | {:.1} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} ({}) | {:.3} ± {:.3} | {} | {:.2} ± {:.2} | {:.0} | {:.0} | {:.1} |",
             r.controller,
             opt(r.xi, 2),
             if r.ssm { "on" } else { "off" },
             r.runs,
             r.encounters,
             opt(r.rho_pct, 2),
+            r.robot_caused,
+            r.robot_caused_pct
+                .map_or("–".into(), |p| format!("{p:.1} %")),
             r.delta_l_mean,
             r.delta_l_sd,
             match (r.t_stop_mean_s, r.t_stop_sd_s) {
@@ -267,9 +351,14 @@ pub fn table(rows: &[Row]) -> String {
             r.completed_pct,
             r.passed_pct,
             r.time_overhead_pct,
-            opt(r.min_distance_m, 3),
-            r.limit_violations
         );
+        if relative {
+            s += &match ssm_overhead(r.ssm) {
+                Some(o) if o > 0.0 => format!(" {:.2}× |", r.time_overhead_pct / o),
+                _ => " – |".into(),
+            };
+        }
+        s += &format!(" {} | {} |\n", opt(r.min_distance_m, 3), r.limit_violations);
     }
     s
 }

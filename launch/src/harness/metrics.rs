@@ -9,6 +9,10 @@
 //!   robot moves freely) until `alpha` reaches 0, averaged over the events where it does; `null`
 //!   if it never does.
 //! * `t_comp_us_p50/p99`: compute time of one controller step.
+//! * `robot_caused`: encounters in which, inside the safety distance, the EE moved toward the
+//!   hand faster than 0.05 m/s (its velocity, by backward difference of the measured position,
+//!   projected on the unit vector to the hand). ISO/TS 15066 accepts a hand moving into a robot
+//!   at rest, never the robot closing in; rho keeps the paper's definition beside it.
 //! * `min_distance_m`, `completed`, `task_time_s`, `nominal_task_time_s`, `limit_violations`
 //!   (commanded stream beyond the Panda's Cartesian limits, or an error from the robot).
 
@@ -23,6 +27,9 @@ pub const ENGAGEMENT_M: f64 = 0.30;
 pub const HYSTERESIS_M: f64 = 0.05;
 /// Safety distance (m).
 pub const SAFETY_M: f64 = 0.10;
+/// Inside the safety distance, an EE approaching the hand faster than this makes the encounter
+/// robot-caused (m/s).
+pub const ROBOT_CAUSED_MPS: f64 = 0.05;
 
 /// Metrics of one run; serialises to exactly the keys `hrc sim --json` prints.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -31,6 +38,8 @@ pub struct RunMetrics {
     pub rho: Option<f64>,
     /// Encounters.
     pub encounters: u32,
+    /// Encounters in which the EE closed in on the hand inside the safety distance.
+    pub robot_caused: u32,
     /// Normalised mean path deviation.
     pub delta_l: f64,
     /// Mean stop time (s).
@@ -79,6 +88,9 @@ pub struct MetricsBuilder {
     length: f64,
     nominal_time: f64,
     in_encounter: Option<f64>,
+    encounter_robot_caused: bool,
+    robot_caused: u32,
+    prev_ee: Option<(f64, Vector3<f64>)>,
     encounters: u32,
     safe: u32,
     dev_sum: f64,
@@ -103,6 +115,9 @@ impl MetricsBuilder {
             length,
             nominal_time,
             in_encounter: None,
+            encounter_robot_caused: false,
+            robot_caused: 0,
+            prev_ee: None,
             encounters: 0,
             safe: 0,
             dev_sum: 0.0,
@@ -187,6 +202,10 @@ impl MetricsBuilder {
             self.dev_sum += d;
             self.dev_n += 1;
         }
+        let velocity = match self.prev_ee.replace((t, *ee)) {
+            Some((t0, p0)) if t > t0 => Some((ee - p0) / (t - t0)),
+            _ => None,
+        };
         let Some(h) = hand else {
             if let Some(m) = self.in_encounter.take() {
                 self.close(m);
@@ -194,6 +213,13 @@ impl MetricsBuilder {
             return;
         };
         let d = (h - ee).norm();
+        if d < SAFETY_M
+            && d > 0.0
+            && let Some(v) = velocity
+            && v.dot(&((h - ee) / d)) > ROBOT_CAUSED_MPS
+        {
+            self.encounter_robot_caused = true;
+        }
         self.min_distance = Some(self.min_distance.map_or(d, |m| m.min(d)));
         match self.in_encounter {
             None if d < ENGAGEMENT_M => self.in_encounter = Some(d),
@@ -206,6 +232,9 @@ impl MetricsBuilder {
     fn close(&mut self, min: f64) {
         self.in_encounter = None;
         self.encounters += 1;
+        if std::mem::take(&mut self.encounter_robot_caused) {
+            self.robot_caused += 1;
+        }
         if min >= SAFETY_M {
             self.safe += 1;
         }
@@ -228,6 +257,7 @@ impl MetricsBuilder {
         RunMetrics {
             rho: (self.encounters > 0).then(|| self.safe as f64 / self.encounters as f64),
             encounters: self.encounters,
+            robot_caused: self.robot_caused,
             delta_l: if self.dev_n > 0 {
                 self.dev_sum / self.dev_n as f64 / self.length
             } else {
@@ -271,6 +301,43 @@ mod tests {
         assert_eq!((r.encounters, r.safe_encounters), (2, 1));
         assert_eq!(r.rho, Some(0.5));
         assert_eq!(r.min_distance_m, Some(0.08));
+    }
+
+    #[test]
+    fn robot_caused_only_when_the_ee_closes_in_inside_the_safety_distance() {
+        let path = [Vector3::zeros(), Vector3::x()];
+        let dt = 1e-3;
+        // (a) A hand that runs into a still EE: an unsafe encounter, not robot-caused.
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        for k in 0..400 {
+            let hand = Vector3::new(0.4 - 1.0 * k as f64 * dt, 0.0, 0.0);
+            m.tick(k as f64 * dt, &Vector3::zeros(), Some(&hand));
+        }
+        let r = m.finish(None, 1.0);
+        assert_eq!((r.encounters, r.safe_encounters, r.robot_caused), (1, 0, 0));
+        // (b) The EE approaching a still hand at 0.1 m/s from 0.3 m to 0.05 m: robot-caused.
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        let hand = Vector3::new(0.3, 0.0, 0.0);
+        for k in 0..2500 {
+            let ee = Vector3::new(0.1 * k as f64 * dt, 0.0, 0.0);
+            m.tick(k as f64 * dt, &ee, Some(&hand));
+        }
+        let r = m.finish(None, 3.0);
+        assert_eq!((r.encounters, r.robot_caused), (1, 1));
+        // (c) The same at 0.04 m/s (below the threshold), and a fast EE outside 0.10 m: not.
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        for k in 0..7000 {
+            let ee = Vector3::new(0.04 * k as f64 * dt, 0.0, 0.0);
+            m.tick(k as f64 * dt, &ee, Some(&hand));
+        }
+        let mut fast = MetricsBuilder::new(&path, 1.0, 1.0);
+        for k in 0..190 {
+            let ee = Vector3::new(1.0 * k as f64 * dt, 0.0, 0.0);
+            fast.tick(k as f64 * dt, &ee, Some(&hand));
+        }
+        assert_eq!(m.finish(None, 7.0).robot_caused, 0);
+        let f = fast.finish(None, 1.0);
+        assert_eq!((f.encounters, f.robot_caused), (1, 0), "closest 0.111 m");
     }
 
     #[test]

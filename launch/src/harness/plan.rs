@@ -99,17 +99,25 @@ impl ScriptedObstacle {
             return None;
         }
         let from = Vector3::from(self.from);
-        let mean = match self.to {
-            None => from,
+        let (mean, velocity) = match self.to {
+            None => (from, Vector3::zeros()),
             Some(to) => {
                 let span = (self.move_end_s - self.move_start_s).max(1e-12);
-                let x = ((t - self.move_start_s) / span).clamp(0.0, 1.0);
-                from + (Vector3::from(to) - from) * x
+                let x = (t - self.move_start_s) / span;
+                let moving = (0.0..1.0).contains(&x);
+                let d = Vector3::from(to) - from;
+                (
+                    from + d * x.clamp(0.0, 1.0),
+                    if moving { d / span } else { Vector3::zeros() },
+                )
             }
         };
         Some(ObstaclePoint {
             mean,
             cov: Matrix3::identity() * self.sigma_m * self.sigma_m,
+            velocity,
+            horizon_s: 0.0,
+            age_s: 0.0,
         })
     }
 }

@@ -73,6 +73,12 @@ pub struct TraceRow {
     pub hand_est: Option<Vector3<f64>>,
     /// Speed scale.
     pub alpha: f64,
+    /// The HMM's speed demand (eq. 9).
+    pub alpha_hat: f64,
+    /// The stopping-distance rule's (§9).
+    pub alpha_sep: f64,
+    /// The command's offset from the deformed curve (evasion, guard; m).
+    pub offset: Vector3<f64>,
     /// HMM state.
     pub state: usize,
     /// Bridge mode.
@@ -193,9 +199,11 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         let c = bridge.cycle(t, new_setpoint.as_ref(), obstacle_msg.as_ref(), &mut robot)?;
         if c.limit_violation {
             metrics.limit_violation();
+            tracing::warn!(t, motion = ?c.out.motion, "the command broke the Panda's Cartesian limits");
         }
-        if c.robot_error.is_some() {
+        if let Some(e) = &c.robot_error {
             metrics.limit_violation();
+            tracing::warn!(t, "the simulated Panda refused the command: {e}");
         }
         ee = c.measured.pose.translation.vector;
         metrics.tick(t, &ee, hand_now.as_ref());
@@ -209,6 +217,9 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
                     .filter(|e| e.status != TrackStatus::NoTrack)
                     .map(|e| e.mean),
                 alpha: setpoint.alpha,
+                alpha_hat: stage.planner.last().alpha_hat,
+                alpha_sep: stage.planner.last().alpha_sep,
+                offset: stage.planner.last().offset,
                 state: setpoint.state,
                 mode: c.out.mode,
             });

@@ -16,8 +16,9 @@
 //! "physical.stop_m" = [0.08, 0.16]
 //! ```
 //!
-//! Parameters: see [`PARAMETERS`]. Physical parameters (`physical.*`) start from the default
-//! physical preset and replace the raw `gamma`, GMM deviations, `chi` and dynamics.
+//! Parameters: any number or switch of the `[planner]` table by its dotted name ([`set`]).
+//! Physical parameters (`physical.*`) start from the default physical preset and replace the
+//! raw `gamma`, GMM deviations, `chi` and dynamics.
 
 use std::collections::BTreeMap;
 use std::io::Write as _;
@@ -31,24 +32,6 @@ use sim_robot::scenario::Scenario;
 
 use super::eval::{self, Row};
 use nodes::stages::controllers::Controller;
-
-/// Parameters a grid may name.
-pub const PARAMETERS: [&str; 14] = [
-    "xi",
-    "gamma",
-    "slope",
-    "lookahead_states",
-    "alpha_stop_below",
-    "repulsion.chi",
-    "repulsion.hand_sigma_m",
-    "gmm.sigma_along_m",
-    "gmm.sigma_across_m",
-    "physical.half_speed_m",
-    "physical.stop_m",
-    "physical.deflection_m",
-    "physical.deflection_at_m",
-    "physical.return_time_s",
-];
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -71,44 +54,66 @@ struct GridFile {
 /// One point of the sweep: parameter values by name.
 pub type Point = Vec<(String, f64)>;
 
-/// Set one named parameter on a planner configuration.
+/// Set one named parameter on a planner configuration: any number or switch of the
+/// `[planner]` table by its dotted name (`xi`, `repulsion.chi`, `avoidance.clear_m`,
+/// `physical.half_speed_m`, ...; a switch takes 0 or 1, a count a whole number). Physical
+/// parameters (`physical.*`) start from the shipped physical preset when the configuration has
+/// none. The error names the parameter.
 pub fn set(cfg: &mut PlannerConfig, name: &str, v: f64) -> Result<()> {
-    let phys = || cfg.physical.unwrap_or_default();
-    match name {
-        "xi" => cfg.xi = v,
-        "gamma" => cfg.gamma = v,
-        "slope" => cfg.slope = v,
-        "lookahead_states" => {
-            if v < 0.0 || v.fract() != 0.0 {
-                bail!("lookahead_states must be a whole number >= 0, got {v}");
-            }
-            cfg.lookahead_states = v as usize
-        }
-        "alpha_stop_below" => cfg.alpha_stop_below = v,
-        "repulsion.chi" => cfg.repulsion.chi = v,
-        "repulsion.hand_sigma_m" => cfg.repulsion.hand_sigma_m = v,
-        "gmm.sigma_along_m" => cfg.gmm.sigma_along_m = v,
-        "gmm.sigma_across_m" => cfg.gmm.sigma_across_m = v,
-        p if p.starts_with("physical.") => {
-            let mut ph = phys();
-            match &p["physical.".len()..] {
-                "half_speed_m" => ph.half_speed_m = v,
-                "stop_m" => ph.stop_m = v,
-                "deflection_m" => ph.deflection_m = v,
-                "deflection_at_m" => ph.deflection_at_m = v,
-                "return_time_s" => ph.return_time_s = v,
-                _ => bail!(
-                    "unknown parameter `{name}` (known: {})",
-                    PARAMETERS.join(", ")
-                ),
-            }
-            cfg.physical = Some(ph);
-        }
-        _ => bail!(
-            "unknown parameter `{name}` (known: {})",
-            PARAMETERS.join(", ")
-        ),
+    let mut root = toml::Value::try_from(&*cfg).context("the planner configuration")?;
+    let keys: Vec<&str> = name.split('.').collect();
+    if keys.first() == Some(&"physical")
+        && let toml::Value::Table(t) = &mut root
+        && !t.contains_key("physical")
+    {
+        t.insert(
+            "physical".into(),
+            toml::Value::try_from(planner::physical::PhysicalParams::default())?,
+        );
     }
+    let unknown = || anyhow::anyhow!("unknown parameter `{name}`: not a field of [planner]");
+    let mut node = &mut root;
+    for k in &keys {
+        node = match node {
+            toml::Value::Table(t) => t.get_mut(*k).ok_or_else(unknown)?,
+            _ => return Err(unknown()),
+        };
+    }
+    *node = match node {
+        toml::Value::Float(_) => toml::Value::Float(v),
+        toml::Value::Integer(_) if v >= 0.0 && v.fract() == 0.0 => toml::Value::Integer(v as i64),
+        toml::Value::Integer(_) => bail!("{name} must be a whole number >= 0, got {v}"),
+        toml::Value::Boolean(_) if v == 0.0 || v == 1.0 => toml::Value::Boolean(v == 1.0),
+        toml::Value::Boolean(_) => bail!("{name} is a switch: 0 or 1, got {v}"),
+        _ => bail!("{name} is not a number or a switch"),
+    };
+    *cfg = root.try_into().with_context(|| format!("setting {name}"))?;
+    Ok(())
+}
+
+/// A `NAME=VALUE` assignment (`hrc sim --set`, `hrc eval --set`).
+pub fn parse_assignment(s: &str) -> Result<(String, f64), String> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected NAME=VALUE, got `{s}`"))?;
+    let k = k.trim();
+    let v: f64 = v
+        .trim()
+        .parse()
+        .map_err(|_| format!("{k}: `{}` is not a number", v.trim()))?;
+    if !v.is_finite() {
+        return Err(format!("{k}: {v} is not a finite number"));
+    }
+    set(&mut PlannerConfig::default(), k, v).map_err(|e| format!("{e:#}"))?;
+    Ok((k.to_string(), v))
+}
+
+/// Apply assignments to a planner configuration and check the result.
+pub fn apply(cfg: &mut PlannerConfig, sets: &[(String, f64)]) -> Result<()> {
+    for (k, v) in sets {
+        set(cfg, k, *v).with_context(|| format!("--set {k}={v}"))?;
+    }
+    cfg.validate().context("--set")?;
     Ok(())
 }
 
@@ -118,12 +123,12 @@ pub fn load_points(text: &str, name: &str) -> Result<Vec<Point>> {
         toml::from_str(text).with_context(|| format!("grid file {name} is malformed"))?;
     let mut points: Vec<Point> = vec![Vec::new()];
     for (k, vals) in &g.grid {
-        if !PARAMETERS.contains(&k.as_str()) {
-            bail!(
-                "grid.{k}: unknown parameter (known: {})",
-                PARAMETERS.join(", ")
-            );
-        }
+        set(
+            &mut PlannerConfig::default(),
+            k,
+            vals.first().copied().unwrap_or(0.0),
+        )
+        .with_context(|| format!("grid.{k}"))?;
         if vals.is_empty() {
             bail!("grid.{k}: empty list of values");
         }
@@ -149,12 +154,8 @@ pub fn load_points(text: &str, name: &str) -> Result<Vec<Point>> {
             bail!("random.ranges: empty");
         }
         for (k, [lo, hi]) in &r.ranges {
-            if !PARAMETERS.contains(&k.as_str()) {
-                bail!(
-                    "random.ranges.{k}: unknown parameter (known: {})",
-                    PARAMETERS.join(", ")
-                );
-            }
+            set(&mut PlannerConfig::default(), k, *lo)
+                .with_context(|| format!("random.ranges.{k}"))?;
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
                 bail!("random.ranges.{k}: must be [low, high] with low <= high");
             }

@@ -74,7 +74,8 @@ impl BridgeStage {
         obstacle: Option<&ObstacleIn>,
         backend: &mut dyn Backend,
     ) -> Result<Cycle, BackendError> {
-        let out = *self.bridge.cycle(now, setpoint, obstacle, 1e-3);
+        let q = self.measured.q;
+        let out = *self.bridge.cycle(now, setpoint, obstacle, Some(&q), 1e-3);
         let limit_violation = Limits::PANDA.broken_by(&self.last_cmd, &out.motion, 1e-3);
         if limit_violation {
             self.limit_violations += 1;

@@ -90,16 +90,25 @@ fn finite(e: &ObstacleEstimate) -> bool {
     e.mean.iter().all(|v| v.is_finite()) && e.cov.iter().all(|v| v.is_finite())
 }
 
-fn points(est: &ObstacleEstimate, out: &mut Vec<ObstaclePoint>) {
+/// The estimate and its predictions as obstacle points at `now`: an estimate held from the
+/// past (a lost track, a silent stream) has aged by the time since it was made.
+fn points(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
+    let age_s = est.age_s + (now - est.time).max(0.0);
     out.clear();
     out.push(ObstaclePoint {
         mean: est.mean,
         cov: est.cov,
+        velocity: est.velocity,
+        horizon_s: 0.0,
+        age_s,
     });
     for p in est.predictions() {
         out.push(ObstaclePoint {
             mean: p.mean,
             cov: p.cov,
+            velocity: est.velocity,
+            horizon_s: p.horizon_s,
+            age_s,
         });
     }
 }
@@ -163,7 +172,7 @@ impl PlannerStage {
         };
         let usable = usable.filter(finite);
         match &usable {
-            Some(e) => points(e, &mut self.obstacles),
+            Some(e) => points(e, now, &mut self.obstacles),
             None => self.obstacles.clear(),
         }
         controllers::step(
