@@ -204,3 +204,127 @@ fn eval_prints_a_row_per_controller_and_xi() {
         "{rows:?}"
     );
 }
+
+/// Distance from `p` to the sampled nominal path (m).
+fn off_path(run: &sim::SimRun, p: &nalgebra::Vector3<f64>) -> f64 {
+    run.nominal_path
+        .iter()
+        .map(|q| (q - p).norm())
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn run_with(name: &str, sets: &[(&str, f64)]) -> sim::SimRun {
+    let (mut sc, dir) = scenario(name);
+    let sets: Vec<(String, f64)> = sets.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+    launch::harness::tune::apply(&mut sc.planner, &sets).unwrap();
+    let opts = SimOptions {
+        trace_every: 1,
+        ..SimOptions::default()
+    };
+    sim::run(&sc, &dir, &opts).unwrap()
+}
+
+#[test]
+fn the_path_bends_under_a_resting_hand_and_the_robot_passes_without_stopping() {
+    // Figure 7A: a hand resting 8 cm above the middle of the path.
+    let r = run_with("02_hand_above_ee.toml", &[]);
+    let m = &r.metrics;
+    assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
+    assert!(m.min_distance_m.unwrap() >= 0.10, "{m:?}");
+    assert_eq!(m.robot_caused, 0);
+    let near: Vec<&sim::TraceRow> = r
+        .trace
+        .iter()
+        .filter(|t| t.hand.is_some_and(|h| (h - t.ee).norm() < 0.30))
+        .collect();
+    assert!(!near.is_empty());
+    // Slowed, never halted: alpha stays above 0.1 at least 90 % of the time and is never 0 for as
+    // long as 0.1 s (a noisy hand velocity can zero it for a few planner periods).
+    let slow = near.iter().filter(|t| t.alpha < 0.1).count();
+    assert!(slow * 10 < near.len(), "{slow} of {} samples", near.len());
+    assert!(near.iter().any(|t| t.alpha < 0.7), "it slowed");
+    let longest = longest_run(&r.trace, |t| t.alpha == 0.0 && t.hand.is_some());
+    assert!(longest < 100, "stopped for {longest} ms");
+    let bend = near.iter().map(|t| off_path(&r, &t.ee)).fold(0.0, f64::max);
+    assert!(bend > 0.05, "the path bent around the hand: {bend} m");
+    let overhead = m.task_time_s / m.nominal_task_time_s - 1.0;
+    assert!(overhead <= 0.15, "overhead {overhead}");
+    // Back on the nominal path once the hand has gone.
+    let gone = r.trace.iter().rposition(|t| t.hand.is_some()).unwrap();
+    let after = &r.trace[gone + 3000..];
+    assert!(after.iter().all(|t| off_path(&r, &t.ee) < 0.003));
+    // The paper's method alone (no avoidance deviations) stops for the same hand.
+    let paper = run_with("02_hand_above_ee.toml", &[("avoidance.enabled", 0.0)]);
+    assert!(
+        paper
+            .trace
+            .iter()
+            .any(|t| t.alpha == 0.0 && t.hand.is_some())
+    );
+    assert!(paper.metrics.task_time_s > m.task_time_s + 3.0);
+}
+
+#[test]
+fn a_hand_on_the_path_ahead_stops_the_robot_which_waits_and_resumes() {
+    let r = run_with("03_sudden_front.toml", &[]);
+    let m = &r.metrics;
+    assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
+    assert!(m.min_distance_m.unwrap() >= 0.10, "{m:?}");
+    // Brought to (nearly) a halt in front of the hand, it waits there, then resumes.
+    let waiting = r
+        .trace
+        .iter()
+        .filter(|t| t.alpha < 0.1 && t.hand.is_some())
+        .count();
+    assert!(waiting > 1500, "it waited: {waiting} ms");
+    let last = r
+        .trace
+        .iter()
+        .rposition(|t| t.alpha < 0.1 && t.hand.is_some())
+        .unwrap();
+    assert!(
+        r.trace[last..].iter().any(|t| t.alpha == 1.0),
+        "and resumed"
+    );
+    assert!(m.t_stop_s.is_some(), "alpha reached 0");
+}
+
+/// Longest run of consecutive rows meeting `f`.
+fn longest_run(trace: &[sim::TraceRow], f: impl Fn(&sim::TraceRow) -> bool) -> usize {
+    let (mut best, mut cur) = (0, 0);
+    for t in trace {
+        cur = if f(t) { cur + 1 } else { 0 };
+        best = best.max(cur);
+    }
+    best
+}
+
+#[test]
+fn a_hand_passing_through_a_still_robot_moves_it_out_of_the_way_and_back() {
+    let r = run_with("21_through_ee_forward.toml", &[]);
+    let m = &r.metrics;
+    assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
+    assert_eq!((m.rho, m.robot_caused), (Some(1.0), 0), "{m:?}");
+    // The largest step aside is across the hand's motion, taken while the robot barely moves
+    // along its path.
+    let i = (1..r.trace.len())
+        .max_by(|&a, &b| {
+            r.trace[a]
+                .offset
+                .norm()
+                .total_cmp(&r.trace[b].offset.norm())
+        })
+        .unwrap();
+    let t = &r.trace[i];
+    assert!(t.offset.norm() > 0.03, "{:?}", t.offset);
+    let (h0, h1) = (r.trace[i - 20].hand.unwrap(), t.hand.unwrap());
+    let v = (h1 - h0) / (t.t - r.trace[i - 20].t);
+    assert!(v.norm() > 0.3, "the hand moves: {v:?}");
+    let along = t.offset.normalize().dot(&v.normalize()).abs();
+    assert!(along < 0.5, "across the hand's motion: cos {along}");
+    assert!(r.trace.last().unwrap().offset.norm() < 1e-6, "and back");
+    // Without evasion the same hand comes nearer than the safety distance.
+    let still = run_with("21_through_ee_forward.toml", &[("avoidance.evade", 0.0)]);
+    assert!(still.metrics.min_distance_m.unwrap() < 0.10);
+    assert!(m.min_distance_m.unwrap() > still.metrics.min_distance_m.unwrap() + 0.02);
+}

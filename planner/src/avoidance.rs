@@ -65,10 +65,9 @@ pub struct AvoidanceConfig {
     pub unseen_hand_speed_mps: f64,
     /// Age of the last measurement the camera's own latency and frame period account for (s).
     pub unseen_grace_s: f64,
-    /// A hand whose uncertainty radius exceeds this (m; a track coasting unseen) may be
-    /// anywhere in its region: the stopping rule counts all motion as towards it.
-    pub uncertain_radius_m: f64,
-    /// Eq. (5) and (8) see a prediction's covariance scaled to at most this deviation (m).
+    /// An unseen hand's region grows at `unseen_hand_speed_mps` up to this radius (m).
+    pub unseen_reach_m: f64,
+    /// Eq. (5) and (8) see the hand's covariance scaled to at most this deviation (m).
     pub obstacle_sigma_cap_m: f64,
     /// A hand slower than this is not moving (m/s): no evasion, radial repulsion.
     pub min_hand_speed_mps: f64,
@@ -116,9 +115,9 @@ impl Default for AvoidanceConfig {
             uncertainty_k: 1.0,
             obstacle_radius_cap_m: 0.015,
             obstacle_sigma_cap_m: 0.01,
-            uncertain_radius_m: 0.03,
             unseen_hand_speed_mps: 1.6,
             unseen_grace_s: 0.1,
+            unseen_reach_m: 0.25,
             min_hand_speed_mps: 0.3,
             evade: true,
             clear_m: 0.22,
@@ -156,6 +155,7 @@ impl AvoidanceConfig {
             ("fade_in_states", self.fade_in_states),
             ("fade_out_states", self.fade_out_states),
             ("stop_distance_m", self.stop_distance_m),
+            ("unseen_reach_m", self.unseen_reach_m),
             ("brake_decel_mps2", self.brake_decel_mps2),
             ("clear_m", self.clear_m),
             ("horizon_s", self.horizon_s),
@@ -168,7 +168,6 @@ impl AvoidanceConfig {
             ("hold_m", self.hold_m),
             ("obstacle_radius_cap_m", self.obstacle_radius_cap_m),
             ("obstacle_sigma_cap_m", self.obstacle_sigma_cap_m),
-            ("uncertain_radius_m", self.uncertain_radius_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(f, format!("must be a finite number > 0, got {v}")));
@@ -302,7 +301,8 @@ pub fn stopping_speed(d: f64, a: f64, t_r: f64) -> f64 {
 /// Deviation 2: the largest `alpha` for which the robot, at `x` moving at `v_now` now and at
 /// `alpha · v_path` along its path, can stop before any hand point comes within
 /// `stop_distance_m`. For each point predicted no further ahead than the robot's stopping time
-/// at full speed (`reaction_s + |v_path| / brake_decel_mps2`), the robot's position is
+/// at full speed (`reaction_s + |v_path| / brake_decel_mps2`), and for the prediction
+/// interpolated at that time, the robot's position is
 /// extrapolated to the point's horizon and its speed towards the point is limited by
 /// [`stopping_speed`] of the separation left beyond the stop distance: continuous in the
 /// separation, and a full stop exactly when a point is predicted inside the stop distance
@@ -317,24 +317,40 @@ pub fn separation_scale(
 ) -> f64 {
     let a = cfg.brake_decel_mps2;
     let t_stop = cfg.reaction_s + v_path.norm() / a;
-    let mut alpha = 1.0f64;
-    for p in hand.iter().filter(|p| p.horizon_s <= t_stop) {
+    let limit = |p: &HandPoint| {
         let e = p.mean - (x + v_now * p.horizon_s);
         let dist = e.norm();
-        if dist < 1e-9 {
-            continue;
-        }
-        // A hand seen poorly (an uncertainty wider than `uncertain_radius_m`: coasting, unseen)
-        // may be anywhere in its region: every motion counts as towards it.
-        let toward = if p.radius > cfg.uncertain_radius_m {
+        // A hand seen poorly may be anywhere in its region (radius inflated by its
+        // uncertainty, an unseen hand's by its reach): the robot approaches the region's
+        // nearest point; a robot inside it has no distance left to stop in.
+        let toward = if dist <= p.radius {
             v_path.norm()
         } else {
             v_path.dot(&(e / dist))
         };
         if toward > 1e-9 {
-            let allowed = stopping_speed(dist - p.radius - cfg.stop_distance_m, a, cfg.reaction_s);
-            alpha = alpha.min(allowed / toward);
+            stopping_speed(dist - p.radius - cfg.stop_distance_m, a, cfg.reaction_s) / toward
+        } else {
+            1.0
         }
+    };
+    let mut alpha = 1.0f64;
+    let mut prev: Option<&HandPoint> = None;
+    for p in hand {
+        if p.horizon_s <= t_stop {
+            alpha = alpha.min(limit(p));
+        } else if let Some(q) = prev.filter(|q| q.horizon_s < t_stop) {
+            // The prediction at exactly the stopping time, interpolated, so that the rule stays
+            // continuous as the stopping time passes a prediction's horizon.
+            let w = (t_stop - q.horizon_s) / (p.horizon_s - q.horizon_s);
+            alpha = alpha.min(limit(&HandPoint {
+                mean: q.mean.lerp(&p.mean, w),
+                radius: q.radius + w * (p.radius - q.radius),
+                velocity: q.velocity.lerp(&p.velocity, w),
+                horizon_s: t_stop,
+            }));
+        }
+        prev = Some(p);
     }
     alpha.clamp(0.0, 1.0)
 }

@@ -374,9 +374,10 @@ impl Planner {
         self.hand.clear();
         for o in obstacles {
             let mut h = HandPoint::new(o.mean, &o.cov, o.velocity, o.horizon_s, k);
-            // The estimate keeps its whole uncertainty; predictions are capped (their spread
-            // is mostly the model's process noise). A hand unseen for longer than the grace
-            // may be anywhere it could have reached since (SaRA's reachable set, a sphere).
+            // A seen estimate keeps its whole uncertainty; predictions are capped (their
+            // spread is mostly the model's process noise). A hand unseen for longer than the
+            // grace may be anywhere it could have reached since (SaRA's reachable set, a
+            // sphere).
             if o.horizon_s > 0.0 {
                 h.radius = h.radius.min(cap);
             }
@@ -384,24 +385,30 @@ impl Planner {
             let unseen = (o.age_s - av.unseen_grace_s).max(0.0);
             if unseen > 0.0 {
                 // Not where its last velocity would have carried it (a reach decelerates at
-                // its end), but anywhere within reach of where it was last seen.
+                // its end), but anywhere within reach of where it was last seen, up to
+                // `unseen_reach_m` (a hand that left the camera's view far from the robot has
+                // left; one lost near it keeps the robot cautious).
+                // Its region replaces the coasting filter's covariance, which grows without
+                // bound (a CA track is metres wide within a second).
                 h.mean = o.mean - o.velocity * (unseen + o.horizon_s);
-                h.radius += av.unseen_hand_speed_mps * (unseen + o.horizon_s);
+                h.radius = h.radius.min(cap)
+                    + (av.unseen_hand_speed_mps * (unseen + o.horizon_s)).min(av.unseen_reach_m);
                 h.velocity = Vector3::zeros();
             }
             self.hand.push(h);
         }
     }
 
-    /// The obstacle covariance eq. (5) and (8) use: the point's, but with avoidance a
-    /// prediction's is scaled down so that no deviation exceeds `obstacle_sigma_cap_m` (§9: the
-    /// predictions' spread is mostly the motion model's process noise, 13 cm at 0.3 s, and would
-    /// stop the robot and push its path for a hand still far away). The estimate keeps its
-    /// own, so an unseen (coasting) hand still makes the robot cautious as it grows.
+    /// The obstacle covariance eq. (5) and (8) use: the point's, but with avoidance scaled down
+    /// so that no deviation exceeds `obstacle_sigma_cap_m` (§9): the predictions' spread is
+    /// mostly the motion model's process noise (13 cm at 0.3 s), and an unseen hand's grows
+    /// without bound; either would stop the robot and push its path hard for a hand far away.
+    /// The uncertainty is the stopping rule's business (the hand's inflated radius, an unseen
+    /// hand's reachable region).
     fn obstacle_cov(&self, o: &ObstaclePoint) -> Matrix3<f64> {
         let av = &self.cfg.avoidance;
         let cov = &o.cov;
-        if !av.enabled || o.horizon_s <= 0.0 {
+        if !av.enabled {
             return *cov;
         }
         let max = cov[(0, 0)].max(cov[(1, 1)]).max(cov[(2, 2)]);

@@ -373,3 +373,42 @@ fn an_external_cap_slows_the_robot_along_the_same_path() {
     assert_eq!(capped.last().alpha, 0.0);
     assert!((capped.last().progress - stopped.progress) < 0.01);
 }
+
+#[test]
+fn graded_speed_scale_is_continuous_where_the_state_changes() {
+    // A still hand 12 cm above the middle of the path: the robot slows as it nears and passes
+    // under it, through several HMM states.
+    let jumps = |cfg: PlannerConfig| {
+        let mut p = Planner::new(cfg, TaskConfig::figure6()).unwrap();
+        let spot = nominal_point(&p, 0.5) + Vector3::new(0.0, 0.0, 0.12);
+        let trace = run(&mut p, 12.0, |_| Some(hand(spot.x, spot.y, spot.z)));
+        let changes: Vec<f64> = trace
+            .windows(2)
+            .filter(|w| w[0].state != w[1].state)
+            .map(|w| (w[1].alpha_hat - w[0].alpha_hat).abs())
+            .collect();
+        let slowed = trace.iter().map(|s| s.alpha).fold(1.0, f64::min);
+        assert!(changes.len() >= 2, "{} state changes", changes.len());
+        let done = trace.last().unwrap().done;
+        (changes.into_iter().fold(0.0, f64::max), slowed, done)
+    };
+    let (graded, slowed, done) = jumps(PlannerConfig {
+        xi: 0.5,
+        ..PlannerConfig::default()
+    });
+    assert!(
+        graded < 0.05,
+        "alpha_hat jumps by {graded} at a state change"
+    );
+    assert!(
+        slowed < 0.9 && slowed > 0.05,
+        "slowed without stopping: {slowed}"
+    );
+    assert!(done, "and passed the hand");
+    // The paper's eq. (9) switches to the new state's transition probability at once.
+    let (paper, _, _) = jumps(PlannerConfig {
+        xi: 0.5,
+        ..PlannerConfig::paper()
+    });
+    assert!(paper > 0.2, "the paper's alpha_hat jumps by {paper}");
+}

@@ -34,23 +34,28 @@ fn allocations() -> u64 {
     COUNT.with(|c| c.get())
 }
 
-fn exercise(state_source: StateSource) {
-    let cfg = PlannerConfig {
-        state_source,
-        ..PlannerConfig::paper()
-    };
+fn exercise(cfg: PlannerConfig) {
+    let label = format!(
+        "{:?}, avoidance {}",
+        cfg.state_source, cfg.avoidance.enabled
+    );
+    let cfg_avoidance = cfg.avoidance.enabled;
     let mut task = TaskConfig::figure6();
     task.passes = 2;
     let mut p = Planner::new(cfg, task).unwrap();
-    let obstacles: Vec<ObstaclePoint> = (0..4)
-        .map(|k| ObstaclePoint {
-            mean: Vector3::new(0.55, -0.1 + 0.02 * k as f64, 0.38),
+    let point = |k: usize, i: usize| {
+        // A hand sweeping across the path and through the EE's side at 0.4 m/s, unseen for a
+        // while (its region grows), predicted 0.05 s apart.
+        let y = -0.3 + 0.4e-3 * (i % 3000) as f64 + 0.02 * k as f64;
+        ObstaclePoint {
+            mean: Vector3::new(0.55, y, 0.34),
             cov: Matrix3::identity() * 1e-4,
             velocity: Vector3::new(0.0, 0.4, 0.0),
             horizon_s: 0.05 * k as f64,
-            age_s: 0.04,
-        })
-        .collect();
+            age_s: if (7000..7500).contains(&i) { 0.3 } else { 0.04 },
+        }
+    };
+    let mut obstacles = [point(0, 0), point(1, 0), point(2, 0), point(3, 0)];
     let mut ee = p.last().position;
     // Warm up: the first step with a new dt builds the discretisation.
     p.step(
@@ -61,9 +66,13 @@ fn exercise(state_source: StateSource) {
         1e-3,
     )
     .unwrap();
+    let (mut min_alpha, mut max_offset) = (1.0f64, 0.0f64);
     let before = allocations();
     for i in 0..12_000 {
         // Hand present, then gone, then present again; a pass reversal on the way; a bad input.
+        for (k, o) in obstacles.iter_mut().enumerate() {
+            *o = point(k, i);
+        }
         let obs: &[ObstaclePoint] = if (3000..6000).contains(&i) {
             &[]
         } else {
@@ -74,6 +83,7 @@ fn exercise(state_source: StateSource) {
         };
         let sp = p.step(obs, &robot, 1e-3).unwrap();
         ee = sp.position;
+        (min_alpha, max_offset) = (min_alpha.min(sp.alpha), max_offset.max(sp.offset.norm()));
         if i == 100 {
             let _ = p.step(
                 obs,
@@ -85,11 +95,23 @@ fn exercise(state_source: StateSource) {
         }
     }
     let n = allocations() - before;
-    assert_eq!(n, 0, "{n} allocations in 12 000 steps ({state_source:?})");
+    assert_eq!(n, 0, "{n} allocations in 12 000 steps ({label})");
+    // The hand mattered: the robot slowed, and with avoidance it stepped aside.
+    assert!(min_alpha < 0.5, "{label}: min alpha {min_alpha}");
+    assert!(
+        !cfg_avoidance || max_offset > 0.01,
+        "{label}: offset {max_offset}"
+    );
 }
 
 #[test]
 fn step_allocates_nothing() {
-    exercise(StateSource::Phase);
-    exercise(StateSource::Filter);
+    for base in [PlannerConfig::paper(), PlannerConfig::default()] {
+        for state_source in [StateSource::Phase, StateSource::Filter] {
+            exercise(PlannerConfig {
+                state_source,
+                ..base.clone()
+            });
+        }
+    }
 }

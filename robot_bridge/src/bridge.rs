@@ -68,7 +68,7 @@ impl Default for BridgeConfig {
             limits: Limits::BRIDGE_DEFAULT,
             panda_margin: 0.5,
             joint_aware: true,
-            joint_margin: 0.7,
+            joint_margin: 0.6,
             setpoint_timeout_s: 0.05,
             obstacle_timeout_s: 0.5,
             // The region in front of the robot the flange (pointing down) may reach: the
