@@ -67,6 +67,11 @@ pub struct AvoidanceConfig {
     pub unseen_grace_s: f64,
     /// An unseen hand's region grows at `unseen_hand_speed_mps` up to this radius (m).
     pub unseen_reach_m: f64,
+    /// Bend round a still hand that is off the path (deviation 4b).
+    pub bypass: bool,
+    /// ...at least this far from the path's line (m); nearer, the hand is on the path and the
+    /// robot waits for it.
+    pub bypass_min_m: f64,
     /// Eq. (5) and (8) see the hand's covariance scaled to at most this deviation (m).
     pub obstacle_sigma_cap_m: f64,
     /// A hand slower than this is not moving (m/s): no evasion, radial repulsion.
@@ -118,6 +123,8 @@ impl Default for AvoidanceConfig {
             unseen_hand_speed_mps: 1.6,
             unseen_grace_s: 0.1,
             unseen_reach_m: 0.25,
+            bypass: true,
+            bypass_min_m: 0.04,
             min_hand_speed_mps: 0.3,
             evade: true,
             clear_m: 0.22,
@@ -156,6 +163,7 @@ impl AvoidanceConfig {
             ("fade_out_states", self.fade_out_states),
             ("stop_distance_m", self.stop_distance_m),
             ("unseen_reach_m", self.unseen_reach_m),
+            ("bypass_min_m", self.bypass_min_m),
             ("brake_decel_mps2", self.brake_decel_mps2),
             ("clear_m", self.clear_m),
             ("horizon_s", self.horizon_s),
@@ -455,6 +463,7 @@ impl Evasion {
     pub fn retarget(
         &mut self,
         c: &Vector3<f64>,
+        tangent: &Vector3<f64>,
         hand: Option<&HandPoint>,
         strength: f64,
         cfg: &AvoidanceConfig,
@@ -473,6 +482,9 @@ impl Evasion {
             return;
         };
         if h.velocity.norm() <= cfg.min_hand_speed_mps {
+            if cfg.bypass {
+                self.bypass(c, tangent, h, strength, cfg);
+            }
             return;
         }
         let Some((q, tau)) = closest_approach(&x, h, cfg.horizon_s) else {
@@ -524,6 +536,50 @@ impl Evasion {
         self.target = t;
         self.direction = n;
         self.evading = true;
+    }
+
+    /// Deviation 4b: a still hand seen well (uncertainty radius below `bypass_min_m`) beside the
+    /// path (that radius at least `bypass_min_m` from the line through `c` along the path's
+    /// `tangent`) is passed at `clear_m · strength` plus its
+    /// radius: the target offset moves the path point straight away from the hand, across the
+    /// path, by what that clearance needs at the point's distance along the path from the hand
+    /// (`sqrt(clear² − along²) − across`, 0 once the point is `clear` along the path from it),
+    /// within the box. A hand on the path is not bypassed: the robot waits for it.
+    fn bypass(
+        &mut self,
+        c: &Vector3<f64>,
+        tangent: &Vector3<f64>,
+        h: &HandPoint,
+        strength: f64,
+        cfg: &AvoidanceConfig,
+    ) {
+        let t = tangent.norm();
+        if t < 1e-9 {
+            return;
+        }
+        let t = tangent / t;
+        let e = c - h.mean;
+        let along = e.dot(&t);
+        let perp = e - t * along;
+        let across = perp.norm();
+        let clear = cfg.clear_m * strength + h.radius;
+        // Only a hand seen well (an unseen hand's region is not where it is, only where it may
+        // be), and the whole of its uncertainty off the path.
+        if h.radius >= cfg.bypass_min_m
+            || across - h.radius < cfg.bypass_min_m
+            || along.abs() >= clear
+        {
+            return;
+        }
+        let n = perp / across;
+        let step = ((clear * clear - along * along).sqrt() - across).max(0.0);
+        let step = step.min(cfg.room_along(c, &n, 0.01)).min(cfg.max_offset_m);
+        // Never less than the offset in force along n (the return waits for the hold).
+        if step > self.target.dot(&n) {
+            self.target = n * step;
+            self.direction = n;
+            self.evading = true;
+        }
     }
 
     /// Advance the offset towards its target over `dt`. Evading, it goes as fast as its speed
@@ -710,7 +766,7 @@ mod tests {
         let mut t = 0.0;
         let mut min_gap = f64::INFINITY;
         while t < 0.4 {
-            e.retarget(&c, Some(&hand), 1.0, &cfg);
+            e.retarget(&c, &Vector3::zeros(), Some(&hand), 1.0, &cfg);
             e.advance(&c, &Vector3::zeros(), dt, &cfg);
             hand.mean += hand.velocity * dt;
             t += dt;
@@ -730,10 +786,10 @@ mod tests {
         // The hand stops where the robot was: the evasion ends but the offset holds while the
         // hand is near. It leaves: back on the path.
         hand.velocity = Vector3::zeros();
-        e.retarget(&c, Some(&hand), 1.0, &cfg);
+        e.retarget(&c, &Vector3::zeros(), Some(&hand), 1.0, &cfg);
         assert!(!e.evading && e.target == e.offset);
         for _ in 0..600 {
-            e.retarget(&c, None, 1.0, &cfg);
+            e.retarget(&c, &Vector3::zeros(), None, 1.0, &cfg);
             e.advance(&c, &Vector3::zeros(), dt, &cfg);
         }
         assert!(e.offset.norm() < 1e-3, "{:?}", e.offset);

@@ -639,7 +639,9 @@ impl Planner {
             .or(self.hand.first())
             .copied();
         let strength = if av.evade { share } else { 0.0 };
-        self.evasion.retarget(&c, now.as_ref(), strength, &av);
+        let tangent = self.path_velocity();
+        self.evasion
+            .retarget(&c, &tangent, now.as_ref(), strength, &av);
         self.evasion.advance(&c, &v, dt, &av);
         // The guard's braking envelope on the whole command (curve and offset): the velocity
         // it removes is taken out of the offset's, so the command slides round the hand.

@@ -412,3 +412,39 @@ fn graded_speed_scale_is_continuous_where_the_state_changes() {
     });
     assert!(paper > 0.2, "the paper's alpha_hat jumps by {paper}");
 }
+
+#[test]
+fn a_still_hand_beside_the_path_is_passed_and_one_on_it_is_waited_for() {
+    // A hand simply there (no arrival motion), 8 cm above the middle of the path: the curve's
+    // deflection alone (about 6 cm) leaves less than the stop distance, so without the bypass
+    // the robot waits for it; with it, the path bends round the hand and the pass is done.
+    let pass = |bypass: bool, above: f64| {
+        let mut cfg = PlannerConfig {
+            xi: 0.5,
+            ..PlannerConfig::default()
+        };
+        cfg.avoidance.bypass = bypass;
+        let mut p = Planner::new(cfg, TaskConfig::figure6()).unwrap();
+        let spot = nominal_point(&p, 0.5) + Vector3::new(0.0, 0.0, above);
+        let trace = run(&mut p, 15.0, |_| Some(hand(spot.x, spot.y, spot.z)));
+        let closest = trace
+            .iter()
+            .map(|s| (s.position - spot).norm())
+            .fold(f64::INFINITY, f64::min);
+        let halted = trace.iter().filter(|s| s.alpha == 0.0).count();
+        (trace.last().unwrap().done, closest, halted)
+    };
+    let (done, closest, halted) = pass(true, 0.08);
+    assert!(done, "passed the hand");
+    assert!(closest >= 0.14, "kept the stop distance: {closest}");
+    assert!(halted < 100, "never halted: {halted} ms at alpha 0");
+    let (done, closest, _) = pass(false, 0.08);
+    assert!(!done, "without the bypass it waits");
+    assert!(closest >= 0.14, "{closest}");
+    // A hand on the path (2 cm above it) is not bypassed: the robot waits before it.
+    let (done, closest, _) = pass(true, 0.02);
+    assert!(
+        !done && closest >= 0.14,
+        "waits for a hand on the path: {closest}"
+    );
+}
