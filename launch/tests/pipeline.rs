@@ -282,11 +282,20 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
         r2.obstacles.iter().any(|o| o.rec.status == "valid"),
         "perception tracked the replayed hand"
     );
+    // The planner slowed for the replayed hand and bent its path (the demo's hand is passed,
+    // not waited for).
     let min_alpha = r2.setpoints.iter().map(|s| s.rec.alpha).fold(1.0, f64::min);
     assert!(
-        min_alpha < 0.1,
+        min_alpha < 0.5,
         "the planner slowed for the replayed hand: min alpha {min_alpha}"
     );
+    let bend = r2
+        .setpoints
+        .iter()
+        .flat_map(|s| s.rec.displacements.iter())
+        .map(|d| d.iter().map(|v| v * v).sum::<f64>().sqrt())
+        .fold(0.0, f64::max);
+    assert!(bend > 0.01, "and deformed its path: {bend} m");
     assert!(
         r2.states.iter().all(|s| s.rec.robot_errors == 0),
         "no limit violation"
