@@ -60,20 +60,20 @@ fn an_obstacle_on_the_command_line_slows_the_robot() {
 fn bad_task_files_fail_naming_the_field_and_write_nothing() {
     let cases = [
         (
-            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0]]\n",
+            "[task]\npass_time_s = 2\ncontrol_points = [[0.4,-0.3,0.3],[0.5,-0.1,0.3],[0.5,0.1,0.3]]\n",
             "task.control_points",
         ),
         (
-            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]\n[planner]\nxi = 2.0\n",
+            "[task]\npass_time_s = 2\ncontrol_points = [[0.4,-0.3,0.3],[0.5,-0.1,0.3],[0.5,0.1,0.3],[0.4,0.3,0.3]]\n[planner]\nxi = 2.0\n",
             "planner.xi",
         ),
         (
-            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]\n[planner.interior]\nm = 5\nb = 60\nk = -1\n",
+            "[task]\npass_time_s = 2\ncontrol_points = [[0.4,-0.3,0.3],[0.5,-0.1,0.3],[0.5,0.1,0.3],[0.4,0.3,0.3]]\n[planner.interior]\nm = 5\nb = 60\nk = -1\n",
             "planner.interior.k",
         ),
         ("[task]\npass_tme_s = 2\n", "pass_tme_s"),
         (
-            "[task]\npass_time_s = 2\ncontrol_points = [[0,0,0],[1,0,0],[2,0,0],[3,0,0]]\n[obstacle]\nfrom = [0, 0, 0]\nsigma_m = -1\n",
+            "[task]\npass_time_s = 2\ncontrol_points = [[0.4,-0.3,0.3],[0.5,-0.1,0.3],[0.5,0.1,0.3],[0.4,0.3,0.3]]\n[obstacle]\nfrom = [0, 0, 0]\nsigma_m = -1\n",
             "obstacle.sigma_m",
         ),
     ];
@@ -98,4 +98,42 @@ fn bad_task_files_fail_naming_the_field_and_write_nothing() {
     }
     let o = hrc().args(["plan", "--obstacle", "1,2"]).output().unwrap();
     assert!(!o.status.success());
+}
+
+#[test]
+fn bad_bridge_configurations_are_refused_naming_the_field() {
+    // A watchdog that never fires, a connect timeout that makes no sense: refused before the
+    // bridge opens anything, with the field named and a non-zero exit.
+    let dir = tmp("bad-bridge");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (i, (text, field)) in [
+        (
+            "[bridge]\nsetpoint_timeout_s = 1e9\n",
+            "bridge.setpoint_timeout_s",
+        ),
+        (
+            "[bridge]\nobstacle_timeout_s = 0\n",
+            "bridge.obstacle_timeout_s",
+        ),
+        ("connect_timeout_s = -1\n", "connect_timeout_s"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let f = dir.join(format!("bridge{i}.toml"));
+        std::fs::write(&f, text).unwrap();
+        let o = hrc()
+            .args(["node", "robot_bridge", "--prefix"])
+            .arg(format!("hrc-cli-bad-bridge-{}-{i}", std::process::id()))
+            .arg("--config")
+            .arg(&f)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "case {i}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(field),
+            "case {i}: `{err}` does not name {field}"
+        );
+    }
 }

@@ -152,6 +152,11 @@ fn a_malformed_scenario_is_refused_naming_the_field() {
     let dir = std::env::temp_dir().join(format!("hrc-sim-bad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let good = std::fs::read_to_string(suite_dir().join("06_rest_on_path.toml")).unwrap();
+    std::fs::write(
+        dir.join("far.csv"),
+        "t,x,y,z\n0.0,0.4,0.0,0.3\n0.1,1e300,0.0,0.3\n0.2,0.4,0.0,0.3\n",
+    )
+    .unwrap();
     for (i, (text, field)) in [
         (
             good.replace("pass_time_s = 5.0", "pass_time_s = -5.0"),
@@ -163,6 +168,43 @@ fn a_malformed_scenario_is_refused_naming_the_field() {
         ),
         (good.replace("at_s = 0.35", "at_s = 2.0"), "hand.at_s"),
         (format!("{good}\n[camera]\nfps = -30\n"), "camera.fps"),
+        // A camera that would spin the run for minutes.
+        (format!("{good}\n[camera]\nfps = 1e9\n"), "camera.fps"),
+        // A path with no length.
+        (
+            good.replace("[0.50, -0.25, 0.30]", "[0.40, -0.30, 0.30]")
+                .replace("[0.55, -0.12, 0.30]", "[0.40, -0.30, 0.30]")
+                .replace("[0.55, 0.00, 0.30]", "[0.40, -0.30, 0.30]")
+                .replace("[0.55, 0.12, 0.30]", "[0.40, -0.30, 0.30]"),
+            "task.control_points[1]",
+        ),
+        // Out of the robot's reach.
+        (
+            good.replace("[0.55, 0.00, 0.30]", "[1e9, 0.00, 0.30]"),
+            "task.control_points[3]",
+        ),
+        (
+            good.replace("amplitude_m = 0.008", "amplitude_m = -0.01"),
+            "hand_tremor.amplitude_m",
+        ),
+        (
+            good.replace(
+                "motion = \"rest-on-path\"\nat_s = 0.35\narrive_s = 1.5\nhold_s = 5.0",
+                "motion = \"absent\"\nspeed_mps = 1.0",
+            ),
+            "speed_mps",
+        ),
+        (
+            good.replace("[hand_tremor]", "[planner]\ngamma = -5.0\n\n[hand_tremor]"),
+            "gamma",
+        ),
+        (
+            good.replace(
+                "motion = \"rest-on-path\"\nat_s = 0.35\narrive_s = 1.5\nhold_s = 5.0",
+                "motion = \"replay\"\nfile = \"far.csv\"",
+            ),
+            "far.csv:3",
+        ),
     ]
     .into_iter()
     .enumerate()

@@ -52,6 +52,26 @@ impl Default for BridgeNodeConfig {
     }
 }
 
+impl BridgeNodeConfig {
+    /// Check every field; the message names the first wrong one.
+    pub fn validate(&self) -> Result<()> {
+        self.bridge.validate().map_err(anyhow::Error::msg)?;
+        anyhow::ensure!(
+            self.spin_us < 1000,
+            "spin_us must be below the 1000 µs period, got {}",
+            self.spin_us
+        );
+        anyhow::ensure!(
+            self.connect_timeout_s.is_finite()
+                && self.connect_timeout_s > 0.0
+                && self.connect_timeout_s <= 600.0,
+            "connect_timeout_s must be in (0, 600] s, got {}",
+            self.connect_timeout_s
+        );
+        Ok(())
+    }
+}
+
 /// The state the bridge process publishes after a cycle: the measured pose and joints, the
 /// commanded motion, the bridge's mode and speed scale (what the planner stage reads back as
 /// its [`crate::stages::planner::RobotFeedback`]), and the cycle's counters.
@@ -102,11 +122,7 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
     if let Some(b) = backend {
         cfg.backend = b;
     }
-    cfg.bridge.validate().map_err(anyhow::Error::msg)?;
-    anyhow::ensure!(
-        cfg.spin_us < 1000,
-        "spin_us must be below the 1000 µs period"
-    );
+    cfg.validate()?;
     crate::common::apply_rt(&cfg.rt)?;
     if let Err(e) = msgs::rt::set_timer_slack_ns(1) {
         tracing::warn!("timer slack not set: {e}");

@@ -170,7 +170,7 @@ impl PlannerConfig {
             p.validate()?;
         }
         crate::xi::check(self.xi)?;
-        finite("gamma", self.gamma)?;
+        positive("gamma", self.gamma)?; // the Mahalanobis distance of half speed, eq. (8)
         positive("slope", self.slope)?;
         if finite("max_stiffness_scale", self.max_stiffness_scale)? < 1.0 {
             return Err(bad("max_stiffness_scale", "must be >= 1"));

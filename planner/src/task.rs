@@ -9,6 +9,13 @@ use crate::PlannerError;
 use crate::bspline::Basis;
 use crate::timing::TimeLaw;
 
+/// The box every task point must lie in (base frame, m): the Panda's reach (0.855 m from the
+/// shoulder, 0.333 m above the base) rounded out. A point outside it is a unit or sign error.
+pub const TASK_WORKSPACE: [[f64; 3]; 2] = [[-0.9, -0.9, -0.4], [0.9, 0.9, 1.2]];
+
+/// Successive task points closer than this coincide (m): a path must have length.
+pub const MIN_POINT_SPACING_M: f64 = 1e-3;
+
 /// The task the planner repeats.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -86,6 +93,34 @@ impl TaskConfig {
         }
         if let Some(i) = pts.1.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
             return Err(bad(&format!("{}[{i}]", pts.0), "must be finite".into()));
+        }
+        let [lo, hi] = TASK_WORKSPACE;
+        if let Some(i) = pts
+            .1
+            .iter()
+            .position(|p| (0..3).any(|k| !(lo[k]..=hi[k]).contains(&p[k])))
+        {
+            return Err(bad(
+                &format!("{}[{i}]", pts.0),
+                format!(
+                    "{:?} lies outside the robot's workspace, x and y in [{}, {}] m, z in [{}, {}] m",
+                    pts.1[i], lo[0], hi[0], lo[2], hi[2]
+                ),
+            ));
+        }
+        if let Some(i) = (1..pts.1.len()).find(|&i| {
+            let d: f64 = (0..3)
+                .map(|k| (pts.1[i][k] - pts.1[i - 1][k]).powi(2))
+                .sum();
+            d.sqrt() < MIN_POINT_SPACING_M
+        }) {
+            return Err(bad(
+                &format!("{}[{i}]", pts.0),
+                format!(
+                    "{:?} coincides with the point before it (closer than {} m)",
+                    pts.1[i], MIN_POINT_SPACING_M
+                ),
+            ));
         }
         if !(self.pass_time_s.is_finite() && self.pass_time_s > 0.0) {
             return Err(bad(

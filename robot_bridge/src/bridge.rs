@@ -112,12 +112,13 @@ impl BridgeConfig {
                 self.guard_m
             ));
         }
-        for (f, v) in [
-            ("bridge.setpoint_timeout_s", self.setpoint_timeout_s),
-            ("bridge.obstacle_timeout_s", self.obstacle_timeout_s),
+        // Bounded: a watchdog that waits longer than this is off.
+        for (f, v, max) in [
+            ("bridge.setpoint_timeout_s", self.setpoint_timeout_s, 0.5),
+            ("bridge.obstacle_timeout_s", self.obstacle_timeout_s, 2.0),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{f} must be > 0"));
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                return Err(format!("{f} must be in (0, {max}] s, got {v}"));
             }
         }
         let ok = (0..3).all(|i| {

@@ -87,7 +87,8 @@ impl CameraConfig {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let prob = |v: f64| (0.0..=1.0).contains(&v);
         let checks: [(&str, bool); 11] = [
-            ("camera.fps", pos(self.fps)),
+            // A real camera: at most 1000 frames per second (a faster one would only spin).
+            ("camera.fps", pos(self.fps) && self.fps <= 1000.0),
             (
                 "camera.latency_s",
                 self.latency_s.is_finite() && self.latency_s >= 0.0,

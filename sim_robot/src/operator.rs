@@ -37,8 +37,8 @@ impl Anchor {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "motion", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum HandMotion {
-    /// No hand.
-    Absent,
+    /// No hand (an empty table, so that a stray key is refused like anywhere else).
+    Absent {},
     /// Sweeps across the path above the anchor at constant speed.
     PassAbove {
         /// Path parameter of the anchor.
@@ -400,7 +400,7 @@ impl HandMotion {
         let up = Vector3::z();
         let e = Join::Ease;
         let points = match *self {
-            HandMotion::Absent => Vec::new(),
+            HandMotion::Absent {} => Vec::new(),
             HandMotion::PassAbove {
                 at_s,
                 height_m,
@@ -642,6 +642,10 @@ impl HandMotion {
     }
 }
 
+/// A replayed sample farther than this from the recording's origin on any axis is refused (m):
+/// the cell a camera sees is a few metres across.
+pub const REPLAY_CELL_M: f64 = 5.0;
+
 /// Read a `t,x,y,z` CSV (header required, columns in any order, `#` comments and blank lines
 /// skipped). Errors name the line.
 pub fn read_csv(path: &Path) -> Result<Vec<(f64, Vector3<f64>)>, HandError> {
@@ -707,6 +711,16 @@ pub fn parse_csv(text: &str, name: &str) -> Result<Vec<(f64, Vector3<f64>)>, Han
         };
         let t = num(it, "t")?;
         let p = Vector3::new(num(ix, "x")?, num(iy, "y")?, num(iz, "z")?);
+        if let Some(k) = (0..3).find(|&k| p[k].abs() > REPLAY_CELL_M) {
+            return Err(err(
+                ln,
+                format!(
+                    "column {}: {} m lies outside the cell (|x|, |y|, |z| <= {REPLAY_CELL_M} m; a file in metres?)",
+                    ["x", "y", "z"][k],
+                    p[k]
+                ),
+            ));
+        }
         if let Some((prev, _)) = out.last()
             && t <= *prev
         {
@@ -800,7 +814,13 @@ mod tests {
         .build(&a, dir)
         .unwrap();
         assert!(sf.peak_speed() > 1.5, "a dart is fast: {}", sf.peak_speed());
-        assert!(HandMotion::Absent.build(&a, dir).unwrap().at(1.0).is_none());
+        assert!(
+            HandMotion::Absent {}
+                .build(&a, dir)
+                .unwrap()
+                .at(1.0)
+                .is_none()
+        );
     }
 
     #[test]
@@ -865,13 +885,14 @@ mod tests {
     fn csv_errors_name_the_line() {
         let ok = "t,x,y,z\n0,0,0,0\n# comment\n0.5,1,0,0\n";
         assert_eq!(parse_csv(ok, "f").unwrap().len(), 2);
-        let reordered = parse_csv("x,y,z,t\n1,2,3,0\n4,5,6,1\n", "f").unwrap();
-        assert_eq!(reordered[1], (1.0, Vector3::new(4.0, 5.0, 6.0)));
+        let reordered = parse_csv("x,y,z,t\n1,2,3,0\n4,5,-5,1\n", "f").unwrap();
+        assert_eq!(reordered[1], (1.0, Vector3::new(4.0, 5.0, -5.0)));
         for (text, line, what) in [
             ("t,x,y\n0,0,0\n", 1, "header"),
             ("t,x,y,z\n0,0,0,0\n1,0,zero,0\n", 3, "not a number"),
             ("t,x,y,z\n0,0,0,0\n1,0,inf,0\n", 3, "not finite"),
             ("t,x,y,z\n0,0,0,0\n1,0,0\n", 3, "columns"),
+            ("t,x,y,z\n0,0,0,0\n1,0,1e300,0\n", 3, "outside the cell"),
             (
                 "t,x,y,z\n0,0,0,0\n1,0,0,0\n1,0,0,0\n",
                 4,

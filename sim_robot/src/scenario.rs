@@ -141,6 +141,14 @@ impl Scenario {
             ));
         }
         self.task.validate().map_err(|e| e.to_string())?;
+        if let Some(t) = &self.hand_tremor
+            && !(t.amplitude_m.is_finite() && (0.0..=0.05).contains(&t.amplitude_m))
+        {
+            return Err(format!(
+                "hand_tremor.amplitude_m must be in [0, 0.05] m, got {}",
+                t.amplitude_m
+            ));
+        }
         self.planner
             .validate()
             .map_err(|e| e.to_string().replace("field `", "field `planner."))?;

@@ -22,7 +22,7 @@ fn the_default_suite_covers_every_motion() {
     let kinds: BTreeSet<&str> = s
         .iter()
         .map(|(_, sc)| match sc.hand {
-            HandMotion::Absent => "absent",
+            HandMotion::Absent {} => "absent",
             HandMotion::PassAbove { .. } => "pass-above",
             HandMotion::SuddenFront { .. } => "sudden-front",
             HandMotion::RestOnPath { .. } => "rest-on-path",
@@ -59,7 +59,7 @@ fn every_hand_leaves_and_the_camera_sees_it_while_present() {
     for (path, sc) in suite() {
         let hand = sc.hand_trajectory(path.parent().unwrap()).unwrap();
         let Some((t0, t1)) = hand.window() else {
-            assert!(matches!(sc.hand, HandMotion::Absent));
+            assert!(matches!(sc.hand, HandMotion::Absent {}));
             continue;
         };
         assert!(
