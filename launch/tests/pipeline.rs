@@ -92,12 +92,16 @@ fn pid_of(out: &Path, name: &str) -> u32 {
     }
 }
 
-fn kill9(pid: u32) {
-    let s = Command::new("kill")
-        .args(["-KILL", &pid.to_string()])
+fn signal(pid: u32, sig: &str) {
+    let st = Command::new("kill")
+        .args([sig, &pid.to_string()])
         .status()
         .unwrap();
-    assert!(s.success());
+    assert!(st.success(), "kill {sig} {pid}");
+}
+
+fn kill9(pid: u32) {
+    signal(pid, "-KILL");
 }
 
 /// Scenario time (s) of a monotonic stamp, from the ground truth's own stamps.
@@ -309,18 +313,49 @@ fn killing_the_planner_stops_the_robot_within_the_limits_and_the_run_continues()
     let out = tmp("kill_planner");
     let child = start_up(&out, "kp", 12.0);
     let pid = pid_of(&out, "planner");
-    std::thread::sleep(Duration::from_secs(4));
+    // First a stall: SIGSTOP, SIGCONT 1.5 s later. The planner goes on (a stall is not the end
+    // of its task: no exit, no restart) while the bridge holds the robot.
+    std::thread::sleep(Duration::from_secs(1));
+    signal(pid, "-STOP");
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(pid, "-CONT");
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_eq!(
+        pid_of(&out, "planner"),
+        pid,
+        "the stalled planner was not replaced"
+    );
     kill9(pid);
     let s = finish(child);
-    assert_eq!(s["restarts"]["planner"], 1, "{s:#}");
+    assert_eq!(
+        s["restarts"]["planner"], 1,
+        "only the kill restarted it: {s:#}"
+    );
     assert_eq!(s["metrics"]["limit_violations"], 0, "{s:#}");
     let rec = Recording::load(&out.join("run.mcap")).unwrap();
     let states: Vec<_> = rec.states.iter().map(|a| &a.rec).collect();
-    // The bridge noticed the silence and stopped the robot under control.
-    let stale = states
-        .iter()
-        .position(|s| s.mode == msgs::bridge_mode::STALE_SETPOINT && s.cycle > 2000)
-        .expect("the bridge saw stale setpoints after the kill");
+    // The bridge noticed the silence and stopped the robot under control, twice: where it
+    // turned from tracking to at least 0.5 s of stale setpoints (the stall, then the kill), and
+    // it tracked again in between.
+    let stale_for = |i: usize| {
+        states[i..]
+            .iter()
+            .take_while(|s| s.mode == msgs::bridge_mode::STALE_SETPOINT)
+            .count()
+    };
+    let turns: Vec<usize> = (1..states.len())
+        .filter(|&i| {
+            states[i].mode == msgs::bridge_mode::STALE_SETPOINT
+                && states[i - 1].mode == msgs::bridge_mode::TRACKING
+                && stale_for(i) >= 500
+        })
+        .collect();
+    assert_eq!(
+        turns.len(),
+        2,
+        "stale after the stall and after the kill: {turns:?}"
+    );
+    let stale = turns[1];
     assert!(states.iter().all(|s| s.robot_errors == 0));
     let lim = robot_bridge::Limits::BRIDGE_DEFAULT;
     for w in states.windows(2) {
@@ -355,11 +390,91 @@ fn killing_the_planner_stops_the_robot_within_the_limits_and_the_run_continues()
 }
 
 #[test]
+fn killing_the_supervisor_stops_every_process() {
+    // SIGKILL of `hrc up`: no process runs on unsupervised (each asked the kernel for SIGTERM
+    // on its parent's death), the bridge first bringing the robot to rest.
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("kill_supervisor");
+    let mut child = start_up(&out, "ks", 30.0);
+    let names = [
+        "recorder",
+        "sim_robot",
+        "perception",
+        "planner",
+        "robot_bridge",
+    ];
+    let pids: Vec<u32> = names.iter().map(|n| pid_of(&out, n)).collect();
+    std::thread::sleep(Duration::from_secs(2));
+    kill9(child.id());
+    let _ = child.wait();
+    let alive = |pid: u32| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            // A zombie (state Z) has ended; its parent, now init, reaps it.
+            .is_ok_and(|s| {
+                s.rsplit(')')
+                    .next()
+                    .is_some_and(|r| !r.trim_start().starts_with('Z'))
+            })
+    };
+    let t0 = Instant::now();
+    while pids.iter().any(|&p| alive(p)) && t0.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let left: Vec<&str> = names
+        .iter()
+        .zip(&pids)
+        .filter(|(_, p)| alive(**p))
+        .map(|(n, _)| *n)
+        .collect();
+    for (_, p) in names.iter().zip(&pids).filter(|(_, p)| alive(**p)) {
+        signal(*p, "-KILL");
+    }
+    assert!(
+        left.is_empty(),
+        "still running 5 s after the supervisor died: {left:?}"
+    );
+    let log = std::fs::read_to_string(out.join("robot_bridge.log")).unwrap();
+    assert!(
+        log.contains("before exit"),
+        "the bridge did not stop the robot first: {log}"
+    );
+}
+
+#[test]
 fn killing_perception_makes_the_planner_cautious_until_the_track_returns() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = tmp("kill_perception");
     let child = start_up(&out, "kq", 12.0);
     let pid = pid_of(&out, "perception");
+    // Two runs, or two planners, on one prefix: refused, naming the owner, writing nothing.
+    let second = tmp("kq_second");
+    std::fs::remove_dir_all(&second).unwrap();
+    let o = hrc()
+        .args(["up", "--duration", "5", "--prefix", &prefix("kq"), "--out"])
+        .arg(&second)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "a second hrc up on the prefix ran: {err}"
+    );
+    assert!(err.contains("already running"), "{err}");
+    assert!(
+        !second.exists(),
+        "the refused run wrote {}",
+        second.display()
+    );
+    let o = hrc()
+        .args(["node", "planner", "--prefix", &prefix("kq")])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a second planner started: {err}");
+    assert!(
+        err.contains("planner on prefix") && err.contains("already running"),
+        "{err}"
+    );
     std::thread::sleep(Duration::from_secs(3));
     kill9(pid);
     let s = finish(child);

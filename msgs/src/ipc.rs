@@ -6,6 +6,7 @@
 use core::fmt::Debug;
 use core::time::Duration;
 
+use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -132,7 +133,14 @@ impl Ipc {
 
     /// Wait `d`; `false` once SIGINT or SIGTERM arrived.
     pub fn wait(&self, d: Duration) -> bool {
-        self.node.wait(d).is_ok()
+        match self.node.wait(d) {
+            Ok(()) => true,
+            // A signal cut the sleep short (SIGCONT after a stall, SIGCHLD, ...): not a request
+            // to stop. SIGINT and SIGTERM are reported as a termination request by the next
+            // wait, which checks for them before sleeping.
+            Err(NodeWaitFailure::Interrupt) => true,
+            Err(NodeWaitFailure::TerminationRequest) => false,
+        }
     }
 
     fn pubsub<T: Message>(

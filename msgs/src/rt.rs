@@ -85,6 +85,34 @@ pub fn set_timer_slack_ns(ns: u64) -> std::io::Result<()> {
     }
 }
 
+/// The environment variable a supervisor sets on its children: its own pid.
+pub const SUPERVISOR_PID_ENV: &str = "HRC_SUPERVISOR_PID";
+
+/// Ask the kernel for SIGTERM when the parent process dies (`PR_SET_PDEATHSIG`), so that a
+/// process started by a supervisor never runs on unsupervised. `parent` is the supervisor's
+/// pid: when it is already gone (it died before the request took effect) this process sends
+/// itself the signal.
+#[allow(unsafe_code)]
+pub fn terminate_with_parent(parent: u32) -> std::io::Result<()> {
+    // SAFETY: PR_SET_PDEATHSIG takes one integer argument, the signal.
+    if unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        )
+    } != 0
+    {
+        return Err(std::io::Error::last_os_error());
+    }
+    if std::os::unix::process::parent_id() != parent {
+        send_signal(std::process::id(), libc::SIGTERM)?;
+    }
+    Ok(())
+}
+
 /// Send signal `sig` (`libc::SIGTERM`, `libc::SIGKILL`, …) to process `pid`.
 #[allow(unsafe_code)]
 pub fn send_signal(pid: u32, sig: i32) -> std::io::Result<()> {

@@ -94,19 +94,39 @@ pub fn drive(
     guard: &WaitSetGuard<'_, '_, Svc>,
     mut step: impl FnMut(bool) -> Result<bool>,
 ) -> Result<WaitSetRunResult> {
-    let mut failure = None;
-    let r = waitset.wait_and_process(|id| match step(id.has_event_from(guard)) {
-        Ok(true) => CallbackProgression::Continue,
-        Ok(false) => CallbackProgression::Stop,
-        Err(e) => {
-            failure = Some(e);
-            CallbackProgression::Stop
+    loop {
+        let mut failure = None;
+        let r = waitset.wait_and_process(|id| match step(id.has_event_from(guard)) {
+            Ok(true) => CallbackProgression::Continue,
+            Ok(false) => CallbackProgression::Stop,
+            Err(e) => {
+                failure = Some(e);
+                CallbackProgression::Stop
+            }
+        });
+        if let Some(e) = failure {
+            return Err(e);
         }
-    });
-    if let Some(e) = failure {
-        return Err(e);
+        match r {
+            // A signal interrupted the wait (SIGCONT after a stall, SIGCHLD, ...): go on. A
+            // termination request (SIGINT, SIGTERM) is reported by the next wait.
+            Ok(WaitSetRunResult::Interrupt) => continue,
+            r => return r.map_err(|e| anyhow::anyhow!("WaitSet: {e:?}")),
+        }
     }
-    r.map_err(|e| anyhow::anyhow!("WaitSet: {e:?}"))
+}
+
+/// A process started by `hrc up` (its pid in `HRC_SUPERVISOR_PID`) ends with it: SIGTERM
+/// when the supervisor dies, however it dies, so that no process runs on unsupervised.
+pub fn follow_supervisor() -> Result<()> {
+    let Some(v) = std::env::var_os(msgs::rt::SUPERVISOR_PID_ENV) else {
+        return Ok(());
+    };
+    let pid: u32 = v
+        .to_str()
+        .and_then(|s| s.parse().ok())
+        .with_context(|| format!("{}: not a pid: {v:?}", msgs::rt::SUPERVISOR_PID_ENV))?;
+    msgs::rt::terminate_with_parent(pid).context("PR_SET_PDEATHSIG")
 }
 
 /// Apply real-time settings, warning about each one refused.

@@ -18,6 +18,7 @@
 pub mod backends;
 pub mod camera_input;
 pub mod common;
+pub mod ownership;
 pub mod perception;
 pub mod planner;
 pub mod robot_bridge;

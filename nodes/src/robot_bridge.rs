@@ -220,6 +220,10 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
             deadline = end + PERIOD;
         }
     }
+    // Asked to stop (SIGTERM: the supervisor, systemd, or the supervisor's death): bring the
+    // robot to a controlled stop first, as the watchdog does for a silent planner, then go.
+    let stopped = controlled_stop(&mut stage, &mut backend, last_obstacle.as_ref());
+    tracing::info!(stopped, "robot brought to rest before exit");
     tracing::info!(
         counters = ?stage.bridge().counters(),
         overruns,
@@ -228,4 +232,23 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
         "bridge stopped"
     );
     Ok(())
+}
+
+/// Run 1 kHz cycles without a setpoint until the commanded velocity is below 1 mm/s (the
+/// watchdog's controlled stop), for at most 2 s; whether the robot came to rest. A backend that
+/// is gone (the simulated cell stopped with the run) ends it at once.
+fn controlled_stop(
+    stage: &mut BridgeStage,
+    backend: &mut AnyBackend,
+    obstacle: Option<&ObstacleIn>,
+) -> bool {
+    for _ in 0..2000 {
+        match stage.cycle(ns_to_s(now_ns()), None, obstacle, backend.get()) {
+            Ok(c) if c.out.motion.v.norm() < 1e-3 && c.out.motion.a.norm() < 1e-2 => return true,
+            Ok(_) => {}
+            Err(_) => return false,
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    false
 }

@@ -187,13 +187,13 @@ impl FrankaBackend {
 
 impl Backend for FrankaBackend {
     fn read(&mut self) -> Result<Measured, BackendError> {
-        if self.thread.is_none() {
-            if let Some(robot) = &self.robot {
-                let s = robot
-                    .read_once()
-                    .map_err(|e| BackendError::Connection(e.to_string()))?;
-                return Ok(measured(&s));
-            }
+        if self.thread.is_none()
+            && let Some(robot) = &self.robot
+        {
+            let s = robot
+                .read_once()
+                .map_err(|e| BackendError::Connection(e.to_string()))?;
+            return Ok(measured(&s));
         }
         match self.last {
             Some(m) => Ok(m),

@@ -37,6 +37,15 @@ pub enum NodeKind {
 
 /// Run the process until it ends or a termination signal arrives.
 pub fn run(which: NodeKind) -> Result<()> {
+    // One live process per role and prefix (`nodes::ownership`), held until this one ends.
+    let (role, common) = match &which {
+        NodeKind::SimRobot { common } => ("sim_robot", common),
+        NodeKind::Perception { common } => ("perception", common),
+        NodeKind::Planner { common } => ("planner", common),
+        NodeKind::RobotBridge { common, .. } => ("robot_bridge", common),
+    };
+    let _role = nodes::ownership::claim(&common.prefix, role)?;
+    nodes::common::follow_supervisor()?;
     match which {
         NodeKind::SimRobot { common } => nodes::sim_cell::run(&common),
         NodeKind::Perception { common } => nodes::perception::run(&common),

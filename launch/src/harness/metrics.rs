@@ -139,7 +139,7 @@ impl MetricsBuilder {
     /// path every 100 samples so that a jump to another part of the path is found.
     fn path_distance(&mut self, x: &Vector3<f64>) -> f64 {
         let segments = self.path.len().saturating_sub(1);
-        let (lo, hi) = if self.dev_n % 100 == 0 {
+        let (lo, hi) = if self.dev_n.is_multiple_of(100) {
             (0, segments)
         } else {
             (
@@ -197,7 +197,7 @@ impl MetricsBuilder {
     pub fn tick(&mut self, t: f64, ee: &Vector3<f64>, hand: Option<&Vector3<f64>>) {
         self.time = t;
         self.ticks += 1;
-        if !self.done && self.ticks % 10 == 0 {
+        if !self.done && self.ticks.is_multiple_of(10) {
             let d = self.path_distance(ee);
             self.dev_sum += d;
             self.dev_n += 1;

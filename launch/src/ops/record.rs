@@ -300,6 +300,8 @@ struct Subs {
 
 /// Record until a signal (or the duration) and return the per-topic statistics.
 pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
+    let _role = nodes::ownership::claim(&opts.prefix, "recorder")?;
+    nodes::common::follow_supervisor()?;
     let ipc = Ipc::new("recorder", &opts.prefix)?;
     let subs = Subs {
         markers: ipc.subscriber(topics::MARKERS, MAX_BUFFER, false)?,
@@ -461,7 +463,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
             |m, l, p, d| {
                 send(5, l, p, d);
                 n_state += 1;
-                if n_state % 10 == 0 {
+                if n_state.is_multiple_of(10) {
                     let msg = fg::PoseInFrame {
                         timestamp: stamp(p),
                         frame_id: FRAME.into(),

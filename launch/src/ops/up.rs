@@ -203,6 +203,8 @@ fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
         .stdout(f.try_clone()?)
         .stderr(f)
         .env("NO_COLOR", "1")
+        // The child asks for SIGTERM when the supervisor dies (`msgs::rt::terminate_with_parent`).
+        .env(msgs::rt::SUPERVISOR_PID_ENV, std::process::id().to_string())
         .spawn()
         .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))
 }
@@ -227,9 +229,19 @@ fn stop(child: &mut Child, name: &str, timeout: Duration) {
 /// Run a launch file. `base` resolves the launch file's relative paths.
 /// Returns the summary when the run was recorded.
 pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Summary>> {
-    std::fs::create_dir_all(&opts.out_dir)
-        .with_context(|| format!("creating {}", opts.out_dir.display()))?;
     let prefix = opts.prefix.clone().unwrap_or_else(|| file.prefix.clone());
+    // One run per prefix, and none while a process of an earlier one still lives (orphans of
+    // a supervisor that died): refused before anything is started or written.
+    let _supervisor = nodes::ownership::claim(&prefix, "supervisor")
+        .context("another `hrc up` owns this prefix")?;
+    for role in file
+        .process
+        .iter()
+        .map(|p| p.name.as_str())
+        .chain(file.record.then_some("recorder"))
+    {
+        nodes::ownership::ensure_free(&prefix, role)?;
+    }
     // The scenario every process uses: the launch file's (its relative paths, such as a
     // replay CSV, resolve against its own folder), or the built-in demo written into the run
     // folder. Either way a copy stays in the run folder.
@@ -254,6 +266,8 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         .map_err(anyhow::Error::msg)?
         .window()
         .map_or(0.0, |w| w.1);
+    std::fs::create_dir_all(&opts.out_dir)
+        .with_context(|| format!("creating {}", opts.out_dir.display()))?;
     std::fs::write(opts.out_dir.join("scenario.toml"), &scenario_text)?;
     std::fs::write(opts.out_dir.join("launch.toml"), toml::to_string(file)?)?;
     let removed = msgs::ipc::cleanup_dead_nodes();
@@ -311,10 +325,12 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         });
     }
     // The current process ids, for operators and tests (`name=pid` per line).
+    let recorder_pid = recorder.as_ref().map(Child::id);
     let write_pids = |procs: &[Running]| -> Result<()> {
         let pids: Vec<String> = procs
             .iter()
             .map(|p| format!("{}={}", p.spec.name, p.child.as_ref().map_or(0, Child::id)))
+            .chain(recorder_pid.map(|p| format!("recorder={p}")))
             .collect();
         crate::atomic_file::write(
             &opts.out_dir.join("pids"),
