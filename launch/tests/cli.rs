@@ -1,6 +1,6 @@
 //! The `hrc plan` command as a user runs it.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn hrc() -> Command {
@@ -116,6 +116,11 @@ fn bad_bridge_configurations_are_refused_naming_the_field() {
             "bridge.obstacle_timeout_s",
         ),
         ("connect_timeout_s = -1\n", "connect_timeout_s"),
+        // The limit is named, with its value.
+        (
+            "[bridge.limits]\nv_max = 5.0\na_max = 6.5\nj_max = 1500.0\n",
+            "bridge.limits.v_max must be in (0, 0.85] m/s ((",
+        ),
     ]
     .into_iter()
     .enumerate()
@@ -136,4 +141,39 @@ fn bad_bridge_configurations_are_refused_naming_the_field() {
             "case {i}: `{err}` does not name {field}"
         );
     }
+}
+
+#[test]
+fn up_with_an_invalid_scenario_is_refused_and_writes_nothing() {
+    let dir = tmp("bad-up");
+    std::fs::create_dir_all(&dir).unwrap();
+    let good =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/demo.toml"))
+            .unwrap();
+    std::fs::write(
+        dir.join("bad.toml"),
+        good.replace("pass_time_s = 3.5", "pass_time_s = -3.5"),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("launch.toml"),
+        "scenario = \"bad.toml\"\n[[process]]\nname = \"sim_robot\"\n",
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let o = hrc()
+        .arg("up")
+        .arg(dir.join("launch.toml"))
+        .args([
+            "--prefix",
+            &format!("hrc-cli-bad-up-{}", std::process::id()),
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("task.pass_time_s"), "{err}");
+    assert!(!out.exists(), "a refused run left {}", out.display());
 }

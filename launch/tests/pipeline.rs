@@ -390,6 +390,49 @@ fn killing_the_planner_stops_the_robot_within_the_limits_and_the_run_continues()
 }
 
 #[test]
+fn a_restarted_bridge_takes_over_the_running_robot() {
+    // SIGKILL of the bridge mid-pass: the simulated Panda keeps its pose, the cell keeps
+    // publishing its state while no command comes, and the bridge the supervisor restarts
+    // starts from where the robot stands and finishes the task within the limits.
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("kill_bridge");
+    let child = start_up(&out, "kb", 20.0);
+    let pid = pid_of(&out, "robot_bridge");
+    std::thread::sleep(Duration::from_secs(3));
+    kill9(pid);
+    let s = finish(child);
+    assert_eq!(s["restarts"]["robot_bridge"], 1, "{s:#}");
+    let m = &s["metrics"];
+    assert_eq!(
+        m["completed"], true,
+        "every pass done after the takeover: {s:#}"
+    );
+    assert_eq!(m["limit_violations"], 0, "{s:#}");
+    let rec = Recording::load(&out.join("run.mcap")).unwrap();
+    assert!(rec.states.iter().all(|s| s.rec.robot_errors == 0));
+    // Two bridges' state streams: the second one's cycle count starts again.
+    let restart = rec
+        .states
+        .windows(2)
+        .position(|w| w[1].rec.cycle < w[0].rec.cycle)
+        .expect("the restarted bridge published")
+        + 1;
+    let after = &rec.states[restart..];
+    assert!(
+        after
+            .iter()
+            .any(|s| s.rec.mode == msgs::bridge_mode::TRACKING),
+        "the new bridge tracks the planner"
+    );
+    let p0 = nalgebra::Vector3::from(after[0].rec.position);
+    let moved = after
+        .iter()
+        .map(|s| (nalgebra::Vector3::from(s.rec.position) - p0).norm())
+        .fold(0.0, f64::max);
+    assert!(moved > 0.05, "the robot moved {moved} m after the takeover");
+}
+
+#[test]
 fn killing_the_supervisor_stops_every_process() {
     // SIGKILL of `hrc up`: no process runs on unsupervised (each asked the kernel for SIGTERM
     // on its parent's death), the bridge first bringing the robot to rest.

@@ -29,6 +29,9 @@ use sim_robot::{PandaConfig, SimBackend};
 use crate::common::Common;
 use crate::sim_frames;
 
+/// No command for this long: the bridge is gone (its 1 kHz stream has stopped) (ns).
+const BRIDGE_GONE_NS: u64 = 20_000_000;
+
 /// `[sim_robot]` process settings.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -110,6 +113,8 @@ pub fn run(common: &Common) -> Result<()> {
     let mut errors = 0u64;
     let mut in_error = false;
     let mut t0: Option<u64> = None;
+    let mut last_command = 0u64;
+    let mut stream_lost = false;
     let mut done_at: Option<f64> = None;
     let mut goal = None::<Vector3<f64>>;
     let mut done = false;
@@ -127,6 +132,7 @@ pub fn run(common: &Common) -> Result<()> {
         let mut any = false;
         while let Some(cmd) = commands.receive()? {
             any = true;
+            last_command = now;
             if cmd.flags & command_flags::RECOVER != 0 && in_error {
                 robot.recover()?;
                 in_error = false;
@@ -152,8 +158,20 @@ pub fn run(common: &Common) -> Result<()> {
             st.cycle = cmd.cycle;
             feedback.send(st)?;
         }
-        if !any && t0.is_none() {
-            // Until the bridge runs, keep the start state available.
+        let gone = t0.is_some() && now.saturating_sub(last_command) > BRIDGE_GONE_NS;
+        if gone && !stream_lost {
+            robot.stream_lost();
+            meas = robot.read()?;
+            stream_lost = true;
+            tracing::warn!("no command for 20 ms: the robot ends its motion at rest");
+        }
+        if any {
+            stream_lost = false;
+        }
+        if !any && (t0.is_none() || gone) {
+            // Until a bridge runs, and whenever it has gone silent (killed, restarting), keep
+            // publishing the robot's state: a new subscriber receives it with the next sample,
+            // so a restarted bridge takes over the robot where it stands.
             feedback.send(state_msg(&meas, errors, in_error))?;
         }
         let Some(start) = t0 else { return Ok(true) };

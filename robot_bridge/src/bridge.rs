@@ -100,12 +100,7 @@ impl BridgeConfig {
                 self.joint_margin
             ));
         }
-        if !self.limits.within_panda(self.panda_margin) {
-            return Err(format!(
-                "bridge.limits must be positive and within (1 - panda_margin) = {} of the Panda's (1.7 m/s, 13 m/s², 6500 m/s³)",
-                1.0 - self.panda_margin
-            ));
-        }
+        self.limits.check_within_panda(self.panda_margin)?;
         if !(self.guard_m.is_finite() && (0.0..=1.0).contains(&self.guard_m)) {
             return Err(format!(
                 "bridge.guard_m must be in [0, 1] m, got {}",

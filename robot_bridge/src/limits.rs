@@ -71,13 +71,25 @@ impl Limits {
 
     /// True if each limit is positive and at most `(1 − margin)` of the Panda's.
     pub fn within_panda(&self, margin: f64) -> bool {
+        self.check_within_panda(margin).is_ok()
+    }
+
+    /// As [`Self::within_panda`], the error naming the first limit out of range, its value and
+    /// its bound.
+    pub fn check_within_panda(&self, margin: f64) -> Result<(), String> {
         let p = Self::PANDA.scaled(1.0 - margin);
-        [self.v_max, self.a_max, self.j_max]
-            .iter()
-            .all(|v| v.is_finite() && *v > 0.0)
-            && self.v_max <= p.v_max
-            && self.a_max <= p.a_max
-            && self.j_max <= p.j_max
+        for (f, v, max, unit) in [
+            ("v_max", self.v_max, p.v_max, "m/s"),
+            ("a_max", self.a_max, p.a_max, "m/s²"),
+            ("j_max", self.j_max, p.j_max, "m/s³"),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                return Err(format!(
+                    "bridge.limits.{f} must be in (0, {max}] {unit} ((1 - panda_margin) of the Panda's), got {v}"
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

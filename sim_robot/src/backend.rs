@@ -25,6 +25,11 @@ impl SimBackend {
         &self.panda
     }
 
+    /// The bridge's command stream stopped: end the motion at rest ([`SimPanda::stream_lost`]).
+    pub fn stream_lost(&mut self) {
+        self.panda.stream_lost();
+    }
+
     fn measured(&self) -> Measured {
         let s = self.panda.state();
         let mut q = [0.0; 7];

@@ -214,6 +214,17 @@ impl SimPanda {
         self.missed = 0;
     }
 
+    /// The command stream stopped (its sender died): the robot ends the motion at rest where
+    /// it stands, as a real Panda stops when its packets cease, and the next command starts a
+    /// new motion. An error in force stays. (A real Panda also reports
+    /// `communication_constraints_violation`, which the bridge recovers; the simulation keeps
+    /// the takeover clean so that the run's limit count stays the commanded stream's.)
+    pub fn stream_lost(&mut self) {
+        if self.state.last_error.is_none() {
+            self.recover();
+        }
+    }
+
     /// End the motion at rest (libfranka's `MotionFinished`); the next command starts anew.
     pub fn finish_motion(&mut self) {
         self.state.motion_running = false;
