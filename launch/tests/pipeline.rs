@@ -433,6 +433,50 @@ fn a_restarted_bridge_takes_over_the_running_robot() {
 }
 
 #[test]
+fn a_killed_recorder_is_restarted_and_its_file_recovered() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("kill_recorder");
+    let child = start_up(&out, "kr", 20.0);
+    let pid = pid_of(&out, "recorder");
+    std::thread::sleep(Duration::from_secs(3));
+    kill9(pid);
+    let s = finish(child);
+    assert_eq!(s["restarts"]["recorder"], 1, "{s:#}");
+    assert_eq!(s["metrics"]["completed"], true, "{s:#}");
+    assert!(out.join("summary.json").exists());
+    assert!(
+        !out.join("run.mcap.part").exists(),
+        "the cut file was recovered"
+    );
+    // Both segments are complete files: ours, the official reader and the profiler read them.
+    let first = Recording::load(&out.join("run.mcap")).unwrap();
+    let second = Recording::load(&out.join("run.2.mcap")).unwrap();
+    assert!(!first.states.is_empty() && !second.states.is_empty());
+    assert!(first.states.last().unwrap().log_time < second.states[0].log_time);
+    let o = hrc()
+        .args(["profile", "--json"])
+        .arg(out.join("run.mcap"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let py = Command::new("python3")
+        .arg(root().join("launch/tests/check_mcap.py"))
+        .arg(out.join("run.mcap"))
+        .output();
+    match py {
+        Ok(o) if o.status.success() => {
+            let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+            let n = v["channels"]["/hrc/robot/state"]["count"].as_u64().unwrap();
+            assert_eq!(n as usize, first.states.len());
+        }
+        other => assert!(
+            std::env::var_os("HRC_REQUIRE_PYTHON_MCAP").is_none(),
+            "the Python mcap check is required but failed: {other:?}"
+        ),
+    }
+}
+
+#[test]
 fn killing_the_supervisor_stops_every_process() {
     // SIGKILL of `hrc up`: no process runs on unsupervised (each asked the kernel for SIGTERM
     // on its parent's death), the bridge first bringing the robot to rest.

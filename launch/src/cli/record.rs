@@ -25,10 +25,40 @@ pub struct Args {
     /// Stop after this many seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Make an interrupted recording (`run.mcap.part`) readable: every finished chunk into a
+    /// complete MCAP file (`--out`, or the name without `.part`), then exit.
+    #[arg(long, value_name = "FILE.mcap.part")]
+    pub recover: Option<PathBuf>,
 }
 
 /// Record until SIGINT/SIGTERM or the duration.
 pub fn run(a: Args) -> Result<()> {
+    if let Some(part) = &a.recover {
+        let out = match &a.out {
+            Some(o) => o.clone(),
+            None => {
+                let name = part.to_string_lossy();
+                let Some(stem) = name.strip_suffix(".part") else {
+                    anyhow::bail!("--recover: {name} does not end in .part; give --out");
+                };
+                PathBuf::from(stem)
+            }
+        };
+        anyhow::ensure!(
+            !out.exists(),
+            "--recover: {} exists; give another --out",
+            out.display()
+        );
+        let r = crate::ops::recover::recover(part, &out)?;
+        tracing::info!(
+            messages = r.messages,
+            channels = r.channels,
+            truncated = r.truncated,
+            out = %out.display(),
+            "recording recovered"
+        );
+        return Ok(());
+    }
     anyhow::ensure!(
         a.scene_period.is_finite() && a.scene_period > 0.0,
         "--scene-period must be positive"

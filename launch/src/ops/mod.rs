@@ -10,5 +10,6 @@ pub mod profile;
 pub mod record;
 pub mod recording;
 pub mod records;
+pub mod recover;
 pub mod replay;
 pub mod up;

@@ -356,6 +356,9 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
     let writer_thread =
         std::thread::spawn(move || -> Result<mcap::Writer<BufWriter<std::fs::File>>> {
             let mut seq = vec![0u32; channels.len()];
+            // A finished chunk at least once a second: a recorder killed mid-run loses at most
+            // the last second (`hrc record --recover`).
+            let mut flushed = now_ns();
             for item in rx {
                 let Item {
                     channel,
@@ -373,6 +376,10 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
                     },
                     &data,
                 )?;
+                if now_ns().saturating_sub(flushed) > 1_000_000_000 {
+                    writer.flush()?;
+                    flushed = now_ns();
+                }
             }
             Ok(writer)
         });

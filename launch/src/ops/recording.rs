@@ -112,6 +112,36 @@ impl Recording {
         Ok(r)
     }
 
+    /// Append a later recording of the same run (a restarted recorder's): its messages after
+    /// these, channel counts and the recorder's counters (`*.count`, `*.gaps`, `*.restarts`)
+    /// added up.
+    pub fn append(&mut self, later: Recording) {
+        self.markers.extend(later.markers);
+        self.obstacles.extend(later.obstacles);
+        self.setpoints.extend(later.setpoints);
+        self.commands.extend(later.commands);
+        self.feedback.extend(later.feedback);
+        self.states.extend(later.states);
+        self.truth.extend(later.truth);
+        for c in later.channels {
+            match self.channels.iter_mut().find(|d| d.topic == c.topic) {
+                Some(d) => d.count += c.count,
+                None => self.channels.push(c),
+            }
+        }
+        for (k, v) in later.metadata {
+            let sum = [".count", ".gaps", ".restarts"]
+                .iter()
+                .any(|s| k.ends_with(s))
+                .then(|| {
+                    let a: u64 = self.metadata.get(&k)?.parse().ok()?;
+                    Some(a + v.parse::<u64>().ok()?)
+                })
+                .flatten();
+            self.metadata.insert(k, sum.map_or(v, |n| n.to_string()));
+        }
+    }
+
     /// Sequence gaps over all topics, as the recorder counted them.
     pub fn gaps(&self) -> u64 {
         self.metadata

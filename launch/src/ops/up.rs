@@ -209,6 +209,24 @@ fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
         .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))
 }
 
+/// Restarts of a recorder that dies before the run is over.
+const MAX_RECORDER_RESTARTS: usize = 3;
+
+/// A segment whose recorder died leaves `….mcap.part`: make it a readable `….mcap`.
+fn recover_segment(seg: &Path) {
+    let part = seg.with_extension("mcap.part");
+    if seg.exists() || !part.exists() {
+        return;
+    }
+    match crate::ops::recover::recover(&part, seg) {
+        Ok(r) => {
+            tracing::warn!(messages = r.messages, file = %seg.display(), "recording recovered");
+            let _ = std::fs::remove_file(&part);
+        }
+        Err(e) => tracing::error!("cannot recover {}: {e:#}", part.display()),
+    }
+}
+
 fn stop(child: &mut Child, name: &str, timeout: Duration) {
     if let Ok(Some(_)) = child.try_wait() {
         return;
@@ -278,19 +296,31 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
     let ipc = msgs::ipc::Ipc::new("supervisor", &prefix)?;
     let mcap = opts.out_dir.join("run.mcap");
     let timeout = Duration::from_secs_f64(file.stop_timeout_s);
-    let mut recorder = if file.record {
+    // The recorder, supervised: a recorder that dies has its file recovered (every finished
+    // chunk, `crate::ops::recover`) and a new one records into the next segment, `run.2.mcap`,
+    // `run.3.mcap`, …; the summary reads them all.
+    let segment = |k: usize| match k {
+        1 => mcap.clone(),
+        k => opts.out_dir.join(format!("run.{k}.mcap")),
+    };
+    let spawn_recorder = |k: usize| -> Result<Child> {
         let args: Vec<String> = vec![
             "record".into(),
             "--prefix".into(),
             prefix.clone(),
             "--out".into(),
-            mcap.display().to_string(),
+            segment(k).display().to_string(),
             "--scenario".into(),
             sc_path.display().to_string(),
             "--scene-period".into(),
             file.scene_period_s.to_string(),
         ];
-        let c = spawn(&opts.exe, &args, &opts.out_dir.join("recorder.log"))?;
+        spawn(&opts.exe, &args, &opts.out_dir.join("recorder.log"))
+    };
+    let mut segments = 0usize;
+    let mut recorder = if file.record {
+        segments = 1;
+        let c = spawn_recorder(1)?;
         // Let the recorder subscribe before the first samples flow.
         std::thread::sleep(Duration::from_millis(500));
         Some(c)
@@ -325,12 +355,11 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         });
     }
     // The current process ids, for operators and tests (`name=pid` per line).
-    let recorder_pid = recorder.as_ref().map(Child::id);
-    let write_pids = |procs: &[Running]| -> Result<()> {
+    let write_pids = |procs: &[Running], recorder: Option<&Child>| -> Result<()> {
         let pids: Vec<String> = procs
             .iter()
             .map(|p| format!("{}={}", p.spec.name, p.child.as_ref().map_or(0, Child::id)))
-            .chain(recorder_pid.map(|p| format!("recorder={p}")))
+            .chain(recorder.map(|c| format!("recorder={}", c.id())))
             .collect();
         crate::atomic_file::write(
             &opts.out_dir.join("pids"),
@@ -338,7 +367,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         )?;
         Ok(())
     };
-    write_pids(&procs)?;
+    write_pids(&procs, recorder.as_ref())?;
     let start = Instant::now();
     let cpu_start = crate::ops::cpu::CpuTimes::now();
     let ended: String;
@@ -356,6 +385,24 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
             break;
         }
         let mut pids_changed = false;
+        if let Some(c) = recorder.as_mut()
+            && let Some(status) = c.try_wait()?
+        {
+            tracing::error!(%status, segment = segments, "the recorder exited");
+            recover_segment(&segment(segments));
+            if segments > MAX_RECORDER_RESTARTS {
+                ended = format!("recorder exited ({status})");
+                failed = true;
+                recorder = None;
+                break 'supervise;
+            }
+            msgs::ipc::cleanup_dead_nodes();
+            segments += 1;
+            let c = spawn_recorder(segments)?;
+            tracing::warn!(pid = c.id(), segment = segments, "recorder restarted");
+            recorder = Some(c);
+            pids_changed = true;
+        }
         for p in procs.iter_mut() {
             if let Some(at) = p.restart_at
                 && Instant::now() >= at
@@ -404,7 +451,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
             p.restart_at = Some(Instant::now() + Duration::from_secs_f64(p.spec.restart_delay_s));
         }
         if pids_changed {
-            write_pids(&procs)?;
+            write_pids(&procs, recorder.as_ref())?;
         }
     }
     tracing::info!(ended, "shutting down");
@@ -431,14 +478,21 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
     }
     if let Some(c) = recorder.as_mut() {
         stop(c, "recorder", timeout + Duration::from_secs(5));
+        recover_segment(&segment(segments));
     }
-    let restarts = procs
+    let mut restarts: BTreeMap<String, u32> = procs
         .iter()
         .map(|p| (p.spec.name.clone(), p.restarts))
         .collect();
+    if segments > 1 {
+        restarts.insert("recorder".into(), (segments - 1) as u32);
+    }
     // The summary is computed from the recording; without one there is none.
     let summary = if file.record {
-        let rec = Recording::load(&mcap)?;
+        let mut rec = Recording::load(&mcap)?;
+        for k in 2..=segments {
+            rec.append(Recording::load(&segment(k))?);
+        }
         let (metrics, passed) = summary::from_recording(&rec, &sc, hand_left)?;
         let s = Summary {
             metrics,
