@@ -129,6 +129,30 @@ fn bad_camera_input_is_refused_with_a_clear_error() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no .png or .pgm frames"));
+    // Only bad frames: refused, with the decoder's reason, and the reason in each row.
+    let junk = root.join("junk");
+    std::fs::create_dir_all(&junk).unwrap();
+    for k in 0..3 {
+        std::fs::write(junk.join(format!("frame_00000{k}.png")), b"not a png").unwrap();
+    }
+    let o = hrc()
+        .args(["camera", "detect"])
+        .arg(&junk)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("none of the 3 frames") && err.contains("frame_000000.png: "),
+        "{err}"
+    );
+    let rows = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        rows.lines()
+            .skip(1)
+            .all(|l| l.contains(",,undecodable: ") && l.len() > 40),
+        "{rows}"
+    );
     // A misspelt field of the camera table is named.
     let cfg = root.join("p.toml");
     std::fs::write(&cfg, "[camera]\ndirectroy = \"x\"\n").unwrap();

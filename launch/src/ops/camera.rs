@@ -115,6 +115,7 @@ pub fn detect(
     writeln!(rows, "file,capture_ns,result,x,y,z,rms_px,decision_margin")?;
     let mut frame = vision::Frame::default();
     let mut errors = Vec::new();
+    let (mut decoded, mut bad) = (0usize, Vec::<String>::new());
     loop {
         let r = src.next_frame(&mut frame);
         let file = src
@@ -127,11 +128,14 @@ pub fn detect(
             Ok(false) => break,
             Err(e) if e.is_skippable() => {
                 det.count_bad_frame();
-                writeln!(rows, "{file},,undecodable,,,,,")?;
+                let why = e.to_string().replace([',', '\n'], ";");
+                writeln!(rows, "{file},,undecodable: {why},,,,,")?;
+                bad.push(format!("{file}: {why}"));
                 continue;
             }
             Err(e) => return Err(e.into()),
         }
+        decoded += 1;
         match det.detect(&frame) {
             Ok(o) => {
                 let p = o.pose.translation;
@@ -149,6 +153,14 @@ pub fn detect(
                 writeln!(rows, "{file},{},{kind},,,,,", frame.capture_ns)?;
             }
         }
+    }
+    if decoded == 0 && !bad.is_empty() {
+        anyhow::bail!(
+            "none of the {} frames in {} could be decoded (first: {})",
+            bad.len(),
+            dir.display(),
+            bad[0]
+        );
     }
     errors.sort_by(f64::total_cmp);
     let q = |p: f64| {
