@@ -32,7 +32,7 @@ fn same_inputs_and_seed_give_bit_identical_traces() {
     for m in [&mut ma, &mut mb] {
         m.t_comp_us_p50 = 0.0;
         m.t_comp_us_p99 = 0.0;
-        m.compute_ns.clear();
+        m.compute = Default::default();
     }
     assert_eq!(ma, mb);
     let other = sim::run(

@@ -71,7 +71,8 @@ pub fn run(a: Args) -> Result<()> {
         xi: a.xi,
         seed: a.seed,
         ssm: a.ssm,
-        trace_every: if a.out.is_some() { 10 } else { 1000 },
+        // No trace without --out: memory stays flat however long the run.
+        trace_every: if a.out.is_some() { 10 } else { 0 },
         ..sim::SimOptions::default()
     };
     let wall = std::time::Instant::now();

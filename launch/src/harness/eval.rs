@@ -262,13 +262,13 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
         .iter()
         .flat_map(|r| r.metrics.stop_times.iter().copied())
         .collect();
-    let comp: Vec<f64> = runs
-        .iter()
-        .flat_map(|r| r.metrics.compute_ns.iter().map(|&c| c as f64 / 1000.0))
-        .collect();
+    let mut comp = crate::harness::metrics::ComputeStats::default();
+    for r in runs {
+        comp.add(&r.metrics.compute);
+    }
     let (dlm, dls) = mean_sd(&dl);
     let (tsm, tss) = mean_sd(&stops);
-    let (tcm, tcs) = mean_sd(&comp);
+    let (tcm, tcs) = comp.mean_sd_us();
     let n = runs.len().max(1) as f64;
     let done: Vec<&sim::SimRun> = runs.iter().filter(|r| r.metrics.completed).collect();
     let overhead = done

@@ -68,15 +68,91 @@ pub struct RunMetrics {
     /// Every stop time (for aggregation).
     #[serde(skip)]
     pub stop_times: Vec<f64>,
-    /// Every compute time (ns, for aggregation).
+    /// The compute times (for aggregation; bounded memory however long the run).
     #[serde(skip)]
-    pub compute_ns: Vec<u64>,
+    pub compute: ComputeStats,
 }
 
 impl RunMetrics {
     /// No encounter went below the safety distance, and the robot never broke a limit.
     pub fn safe(&self) -> bool {
         self.safe_encounters == self.encounters && self.limit_violations == 0
+    }
+}
+
+/// Compute times of controller steps in bounded memory: an HDR histogram (1 %) for the
+/// percentiles, and the running sums for the mean and deviation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ComputeStats {
+    hist: hdrhistogram::Histogram<u32>,
+    n: u64,
+    sum_us: f64,
+    sum_sq_us: f64,
+}
+
+impl Default for ComputeStats {
+    fn default() -> Self {
+        Self {
+            // 10 ns to 1 s at 1 %, fixed size (about 14 kB); a longer step counts as 1 s.
+            hist: hdrhistogram::Histogram::new_with_bounds(10, 1_000_000_000, 2)
+                .expect("valid bounds"),
+            n: 0,
+            sum_us: 0.0,
+            sum_sq_us: 0.0,
+        }
+    }
+}
+
+impl ComputeStats {
+    /// One step's compute time (ns).
+    pub fn record(&mut self, ns: u64) {
+        self.hist.saturating_record(ns);
+        let us = ns as f64 / 1000.0;
+        self.n += 1;
+        self.sum_us += us;
+        self.sum_sq_us += us * us;
+    }
+
+    /// Add another run's.
+    pub fn add(&mut self, other: &ComputeStats) {
+        let _ = self.hist.add(&other.hist);
+        self.n += other.n;
+        self.sum_us += other.sum_us;
+        self.sum_sq_us += other.sum_sq_us;
+    }
+
+    /// The `q` quantile (µs; 0 without samples).
+    pub fn quantile_us(&self, q: f64) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            self.hist.value_at_quantile(q) as f64 / 1000.0
+        }
+    }
+
+    /// Mean and sample standard deviation (µs; 0 without samples).
+    pub fn mean_sd_us(&self) -> (f64, f64) {
+        if self.n == 0 {
+            return (0.0, 0.0);
+        }
+        let n = self.n as f64;
+        let mean = self.sum_us / n;
+        let var = if self.n > 1 {
+            ((self.sum_sq_us - n * mean * mean) / (n - 1.0)).max(0.0)
+        } else {
+            0.0
+        };
+        (mean, var.sqrt())
+    }
+
+    /// Steps recorded.
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    /// No step recorded.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
     }
 }
 
@@ -98,7 +174,7 @@ pub struct MetricsBuilder {
     ticks: u64,
     done: bool,
     min_distance: Option<f64>,
-    compute: Vec<u64>,
+    compute: ComputeStats,
     risk_since: Option<f64>,
     armed: bool,
     stops: Vec<f64>,
@@ -125,7 +201,7 @@ impl MetricsBuilder {
             ticks: 0,
             done: false,
             min_distance: None,
-            compute: Vec::with_capacity(1 << 14),
+            compute: ComputeStats::default(),
             risk_since: None,
             armed: true,
             stops: Vec::new(),
@@ -168,7 +244,7 @@ impl MetricsBuilder {
 
     /// After each controller step.
     pub fn planner_step(&mut self, o: &Output) {
-        self.compute.push(o.compute_ns);
+        self.compute.record(o.compute_ns);
         self.done |= o.done;
         // An event starts when a risk is perceived while the robot moves freely (alpha > 0.5),
         // and ends when alpha reaches 0 or the risk goes away; it is re-armed once the robot
@@ -245,15 +321,6 @@ impl MetricsBuilder {
         if let Some(m) = self.in_encounter.take() {
             self.close(m);
         }
-        let mut c = self.compute.clone();
-        c.sort_unstable();
-        let pct = |q: f64| {
-            if c.is_empty() {
-                0.0
-            } else {
-                c[((c.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0
-            }
-        };
         RunMetrics {
             rho: (self.encounters > 0).then(|| self.safe as f64 / self.encounters as f64),
             encounters: self.encounters,
@@ -265,8 +332,8 @@ impl MetricsBuilder {
             },
             t_stop_s: (!self.stops.is_empty())
                 .then(|| self.stops.iter().sum::<f64>() / self.stops.len() as f64),
-            t_comp_us_p50: pct(0.5),
-            t_comp_us_p99: pct(0.99),
+            t_comp_us_p50: self.compute.quantile_us(0.5),
+            t_comp_us_p99: self.compute.quantile_us(0.99),
             min_distance_m: self.min_distance,
             completed: done_at.is_some(),
             task_time_s: done_at.unwrap_or(duration),
@@ -276,7 +343,7 @@ impl MetricsBuilder {
             safety_distance_m: SAFETY_M,
             safe_encounters: self.safe,
             stop_times: self.stops,
-            compute_ns: self.compute,
+            compute: self.compute,
         }
     }
 }
@@ -284,6 +351,42 @@ impl MetricsBuilder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn compute_stats_match_the_exact_figures_in_fixed_memory() {
+        let mut st = ComputeStats::default();
+        let mut all: Vec<u64> = (0..200_000u64).map(|k| 400 + (k * 7919) % 5000).collect();
+        for &v in &all {
+            st.record(v);
+        }
+        let heap = st.hist.distinct_values();
+        for &v in &all[..50_000] {
+            st.record(v); // more samples of the same range: the histogram does not grow
+        }
+        assert_eq!(st.hist.distinct_values(), heap);
+        all.extend_from_within(..50_000);
+        all.sort_unstable();
+        for q in [0.5, 0.99] {
+            let exact = all[((all.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0;
+            let got = st.quantile_us(q);
+            assert!(
+                (got - exact).abs() <= exact * 1e-2,
+                "q {q}: {got} vs {exact}"
+            );
+        }
+        let us: Vec<f64> = all.iter().map(|&v| v as f64 / 1000.0).collect();
+        let mean = us.iter().sum::<f64>() / us.len() as f64;
+        let sd =
+            (us.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (us.len() - 1) as f64).sqrt();
+        let (m, d) = st.mean_sd_us();
+        assert!(
+            (m - mean).abs() < 1e-9 && (d - sd).abs() < 1e-6,
+            "{m} {d} vs {mean} {sd}"
+        );
+        let mut other = ComputeStats::default();
+        other.add(&st);
+        assert_eq!(other.len(), st.len());
+    }
 
     #[test]
     fn encounters_with_hysteresis() {
