@@ -188,6 +188,11 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
         .unwrap();
     assert!(o.status.success());
     let p: Value = serde_json::from_slice(&o.stdout).unwrap();
+    // Streamed from the file, the profile is the one of the recording read whole.
+    assert_eq!(
+        p,
+        serde_json::to_value(launch::ops::profile::profile(&rec)).unwrap()
+    );
     let e2e = p["spans"]
         .as_array()
         .unwrap()

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use crate::ops::{profile, recording::Recording};
+use crate::ops::profile;
 
 /// `hrc profile` arguments.
 #[derive(Debug, clap::Args)]
@@ -18,8 +18,8 @@ pub struct Args {
 
 /// Print the profile.
 pub fn run(a: Args) -> Result<()> {
-    let rec = Recording::load(&a.file)?;
-    let p = profile::profile(&rec);
+    // Streamed: memory grows with the observations and bridge cycles, not the file.
+    let p = profile::profile_file(&a.file)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&p)?);
     } else {

@@ -7,6 +7,9 @@
 //! command that reflects it").
 
 use std::collections::HashSet;
+use std::path::Path;
+
+use anyhow::{Context, Result};
 
 use msgs::{STAGE_NAMES, Stage};
 use serde::Serialize;
@@ -87,68 +90,143 @@ const SPANS: [(Stage, Stage); 9] = [
     (Stage::PerceptionOut, Stage::BridgeOut),
 ];
 
-/// The first state reflecting each observation.
-pub fn first_reflecting(states: &[StateRec]) -> Vec<&StateRec> {
-    let mut seen = HashSet::new();
-    states
-        .iter()
-        .filter(|s| s.header.source_seq.is_some_and(|q| seen.insert(q)))
-        .collect()
+/// A profile built message by message, so that a recording of any length is profiled in
+/// memory proportional to its observations and bridge cycles, not to its size on disk.
+#[derive(Debug, Default)]
+pub struct Profiler {
+    seen: HashSet<u64>,
+    spans: Vec<Vec<u64>>,
+    errs: Vec<u64>,
+    overruns: u64,
+    counts: Vec<(String, u64)>,
+    first: Option<u64>,
+    last: Option<u64>,
 }
 
-/// Profile a recording.
-pub fn profile(r: &Recording) -> Profile {
-    let states: Vec<StateRec> = r.states.iter().map(|a| a.rec).collect();
-    let firsts = first_reflecting(&states);
-    let spans = SPANS
-        .iter()
-        .map(|&(a, b)| Span {
-            from: STAGE_NAMES[a as usize],
-            to: STAGE_NAMES[b as usize],
-            latency: Percentiles::of(
-                firsts
-                    .iter()
-                    .filter_map(|s| s.header.header().span(a, b))
-                    .collect(),
-            ),
-        })
-        .collect();
-    let errs: Vec<u64> = states
-        .iter()
-        .filter_map(|s| s.header.stamps_ns.bridge_in.checked_sub(s.deadline_ns))
-        .collect();
-    let late = errs.iter().filter(|&&e| e > 1_000_000).count();
-    let times: Vec<u64> = r
-        .states
-        .iter()
-        .map(|a| a.log_time)
-        .chain(r.markers.iter().map(|a| a.log_time))
-        .collect();
-    let duration_s = match (times.iter().min(), times.iter().max()) {
-        (Some(a), Some(b)) if b > a => (b - a) as f64 * 1e-9,
-        _ => 0.0,
-    };
-    Profile {
-        spans,
-        period_error: Percentiles::of(errs),
-        late_over_1ms: late,
-        overruns: states.last().map_or(0, |s| s.overruns),
-        rates_hz: r
-            .channels
-            .iter()
-            .map(|c| {
-                (
-                    c.topic.clone(),
-                    if duration_s > 0.0 {
-                        c.count as f64 / duration_s
-                    } else {
-                        0.0
-                    },
-                )
+impl Profiler {
+    /// An empty profile.
+    pub fn new() -> Self {
+        Self {
+            spans: vec![Vec::new(); SPANS.len()],
+            ..Self::default()
+        }
+    }
+
+    /// A message on `topic` logged at `log_time` (ns); `state` when it is a bridge state.
+    pub fn message(&mut self, topic: &str, log_time: u64, state: Option<&StateRec>) {
+        self.count(topic, 1);
+        if state.is_some() || topic == "/hrc/camera/markers" {
+            self.timed(log_time);
+        }
+        if let Some(s) = state {
+            self.state(s);
+        }
+    }
+
+    /// `n` more messages on `topic`.
+    fn count(&mut self, topic: &str, n: u64) {
+        match self.counts.iter_mut().find(|(t, _)| t == topic) {
+            Some((_, c)) => *c += n,
+            None => self.counts.push((topic.to_string(), n)),
+        }
+    }
+
+    /// A message that spans the recording's length (states and observations).
+    fn timed(&mut self, log_time: u64) {
+        self.first = Some(self.first.map_or(log_time, |f| f.min(log_time)));
+        self.last = Some(self.last.map_or(log_time, |l| l.max(log_time)));
+    }
+
+    /// A bridge state: its period error, and the spans of the first state reflecting each
+    /// observation.
+    fn state(&mut self, s: &StateRec) {
+        if let Some(e) = s.header.stamps_ns.bridge_in.checked_sub(s.deadline_ns) {
+            self.errs.push(e);
+        }
+        self.overruns = s.overruns;
+        if s.header.source_seq.is_some_and(|q| self.seen.insert(q)) {
+            let h = s.header.header();
+            for (v, &(a, b)) in self.spans.iter_mut().zip(&SPANS) {
+                if let Some(d) = h.span(a, b) {
+                    v.push(d);
+                }
+            }
+        }
+    }
+
+    /// The profile.
+    pub fn finish(self) -> Profile {
+        let late = self.errs.iter().filter(|&&e| e > 1_000_000).count();
+        let duration_s = match (self.first, self.last) {
+            (Some(a), Some(b)) if b > a => (b - a) as f64 * 1e-9,
+            _ => 0.0,
+        };
+        Profile {
+            spans: SPANS
+                .iter()
+                .zip(self.spans)
+                .map(|(&(a, b), v)| Span {
+                    from: STAGE_NAMES[a as usize],
+                    to: STAGE_NAMES[b as usize],
+                    latency: Percentiles::of(v),
+                })
+                .collect(),
+            period_error: Percentiles::of(self.errs),
+            late_over_1ms: late,
+            overruns: self.overruns,
+            rates_hz: {
+                let mut c = self.counts;
+                c.sort();
+                c
+            }
+            .into_iter()
+            .map(|(t, n)| {
+                let hz = if duration_s > 0.0 {
+                    n as f64 / duration_s
+                } else {
+                    0.0
+                };
+                (t, hz)
             })
             .collect(),
-        duration_s,
+            duration_s,
+        }
     }
+}
+
+/// Profile a recording already in memory (the same figures as [`profile_file`]).
+pub fn profile(r: &Recording) -> Profile {
+    let mut p = Profiler::new();
+    for c in &r.channels {
+        p.count(&c.topic, c.count);
+    }
+    for a in &r.markers {
+        p.timed(a.log_time);
+    }
+    for a in &r.states {
+        p.timed(a.log_time);
+        p.state(&a.rec);
+    }
+    p.finish()
+}
+
+/// Profile an MCAP file, streaming it from disk.
+pub fn profile_file(path: &Path) -> Result<Profile> {
+    let f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut p = Profiler::new();
+    for m in mcap::io::MessageReader::new(std::io::BufReader::new(f)) {
+        let m = m.with_context(|| format!("reading {}", path.display()))?;
+        let state = if m.channel.topic == "/hrc/robot/state" {
+            Some(
+                serde_json::from_slice::<StateRec>(&m.data)
+                    .with_context(|| format!("message {} on /hrc/robot/state", m.sequence))?,
+            )
+        } else {
+            None
+        };
+        p.message(&m.channel.topic, m.log_time, state.as_ref());
+    }
+    Ok(p.finish())
 }
 
 /// A text table of a profile.
