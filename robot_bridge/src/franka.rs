@@ -22,7 +22,9 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use franka::{CartesianPose, ControllerMode, FrankaResult, RealtimeConfig, Robot, RobotState};
+use franka::{
+    CartesianPose, ControllerMode, FrankaResult, RealtimeConfig, Robot, RobotMode, RobotState,
+};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 
 use crate::backend::{Backend, BackendError, Measured};
@@ -190,9 +192,20 @@ impl Backend for FrankaBackend {
         if self.thread.is_none()
             && let Some(robot) = &self.robot
         {
-            let s = robot
+            let mut s = robot
                 .read_once()
                 .map_err(|e| BackendError::Connection(e.to_string()))?;
+            // A bridge that takes over after another one died finds the robot stopped in a
+            // reflex (`communication_constraints_violation`): clear it, the robot at rest where
+            // it stopped, and start from there.
+            if s.robot_mode == RobotMode::Reflex {
+                robot
+                    .automatic_error_recovery()
+                    .map_err(|e| BackendError::Connection(e.to_string()))?;
+                s = robot
+                    .read_once()
+                    .map_err(|e| BackendError::Connection(e.to_string()))?;
+            }
             return Ok(measured(&s));
         }
         match self.last {
