@@ -567,10 +567,22 @@ fn killing_perception_makes_the_planner_cautious_until_the_track_returns() {
         err.contains("planner on prefix") && err.contains("already running"),
         "{err}"
     );
-    std::thread::sleep(Duration::from_secs(3));
+    // A stall of perception (SIGSTOP, SIGCONT 1 s later) is survived in place: same process.
+    signal(pid, "-STOP");
+    std::thread::sleep(Duration::from_secs(1));
+    signal(pid, "-CONT");
+    std::thread::sleep(Duration::from_secs(2));
+    assert_eq!(
+        pid_of(&out, "perception"),
+        pid,
+        "the stalled perception was not replaced"
+    );
     kill9(pid);
     let s = finish(child);
-    assert_eq!(s["restarts"]["perception"], 1, "{s:#}");
+    assert_eq!(
+        s["restarts"]["perception"], 1,
+        "only the kill restarted it: {s:#}"
+    );
     assert_eq!(s["metrics"]["limit_violations"], 0, "{s:#}");
     let rec = Recording::load(&out.join("run.mcap")).unwrap();
     let clock = scenario_clock(&rec);
