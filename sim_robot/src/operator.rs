@@ -191,6 +191,9 @@ pub enum HandError {
         /// What is wrong.
         reason: String,
     },
+    /// The tremor is out of its domain.
+    #[error("{0}")]
+    Tremor(String),
     /// The CSV could not be read.
     #[error("{path}: {reason}")]
     Io {
@@ -228,6 +231,24 @@ pub struct Tremor {
     pub amplitude_m: f64,
     /// Seed of the phases, frequencies and amplitudes.
     pub seed: u64,
+}
+
+impl Tremor {
+    /// Largest amplitude (m): a tremor, not a motion.
+    pub const MAX_AMPLITUDE_M: f64 = 0.05;
+
+    /// Check the amplitude; the message names the scenario key (`hand_tremor.amplitude_m`).
+    pub fn validate(&self) -> Result<(), String> {
+        let a = self.amplitude_m;
+        if a.is_finite() && (0.0..=Self::MAX_AMPLITUDE_M).contains(&a) {
+            Ok(())
+        } else {
+            Err(format!(
+                "hand_tremor.amplitude_m must be in [0, {}] m, got {a}",
+                Self::MAX_AMPLITUDE_M
+            ))
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -283,7 +304,7 @@ impl HandTrajectory {
 
     /// The same trajectory with a seeded tremor on top.
     pub fn with_tremor(mut self, tremor: &Tremor) -> Result<Self, HandError> {
-        non_negative("tremor.amplitude_m", tremor.amplitude_m)?;
+        tremor.validate().map_err(HandError::Tremor)?;
         self.tremor = Some(TremorTerms::new(tremor));
         Ok(self)
     }

@@ -141,13 +141,8 @@ impl Scenario {
             ));
         }
         self.task.validate().map_err(|e| e.to_string())?;
-        if let Some(t) = &self.hand_tremor
-            && !(t.amplitude_m.is_finite() && (0.0..=0.05).contains(&t.amplitude_m))
-        {
-            return Err(format!(
-                "hand_tremor.amplitude_m must be in [0, 0.05] m, got {}",
-                t.amplitude_m
-            ));
+        if let Some(t) = &self.hand_tremor {
+            t.validate()?;
         }
         self.planner
             .validate()
@@ -178,9 +173,14 @@ impl Scenario {
             point: cp.p,
             tangent,
         };
-        self.hand
+        let h = self
+            .hand
             .build(&anchor, base_dir)
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())?;
+        match &self.hand_tremor {
+            Some(t) => h.with_tremor(t).map_err(|e| e.to_string()),
+            None => Ok(h),
+        }
     }
 
     /// Nominal task time: passes × pass time (s).
