@@ -133,6 +133,7 @@ pub fn run(common: &Common) -> Result<()> {
         while let Some(cmd) = commands.receive()? {
             any = true;
             last_command = now;
+            stream_lost = false;
             if cmd.flags & command_flags::RECOVER != 0 && in_error {
                 robot.recover()?;
                 in_error = false;
@@ -164,9 +165,6 @@ pub fn run(common: &Common) -> Result<()> {
             meas = robot.read()?;
             stream_lost = true;
             tracing::warn!("no command for 20 ms: the robot ends its motion at rest");
-        }
-        if any {
-            stream_lost = false;
         }
         if !any && (t0.is_none() || gone) {
             // Until a bridge runs, and whenever it has gone silent (killed, restarting), keep

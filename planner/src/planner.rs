@@ -374,25 +374,23 @@ impl Planner {
         self.hand.clear();
         for o in obstacles {
             let mut h = HandPoint::new(o.mean, &o.cov, o.velocity, o.horizon_s, k);
-            // A seen estimate keeps its whole uncertainty; predictions are capped (their
-            // spread is mostly the model's process noise). A hand unseen for longer than the
-            // grace may be anywhere it could have reached since (SaRA's reachable set, a
-            // sphere).
-            if o.horizon_s > 0.0 {
-                h.radius = h.radius.min(cap);
-            }
             let av = &self.cfg.avoidance;
             let unseen = (o.age_s - av.unseen_grace_s).max(0.0);
+            // A seen estimate keeps its whole uncertainty. A prediction's is capped: its spread
+            // is mostly the model's process noise. So is an unseen hand's, whose coasting
+            // covariance grows without bound (a CA track is metres wide within a second).
+            if o.horizon_s > 0.0 || unseen > 0.0 {
+                h.radius = h.radius.min(cap);
+            }
             if unseen > 0.0 {
-                // Not where its last velocity would have carried it (a reach decelerates at
-                // its end), but anywhere within reach of where it was last seen, up to
-                // `unseen_reach_m` (a hand that left the camera's view far from the robot has
-                // left; one lost near it keeps the robot cautious).
-                // Its region replaces the coasting filter's covariance, which grows without
-                // bound (a CA track is metres wide within a second).
+                // Unseen for longer than the grace: anywhere it could have reached since it was
+                // last seen (SaRA's reachable set, a sphere) — not where its last velocity would
+                // have carried it (a reach decelerates at its end) — up to `unseen_reach_m` (a
+                // hand that left the view far from the robot has left; one lost near it keeps
+                // the robot cautious).
                 h.mean = o.mean - o.velocity * (unseen + o.horizon_s);
-                h.radius = h.radius.min(cap)
-                    + (av.unseen_hand_speed_mps * (unseen + o.horizon_s)).min(av.unseen_reach_m);
+                h.radius +=
+                    (av.unseen_hand_speed_mps * (unseen + o.horizon_s)).min(av.unseen_reach_m);
                 h.velocity = Vector3::zeros();
             }
             self.hand.push(h);
@@ -639,7 +637,8 @@ impl Planner {
             .or(self.hand.first())
             .copied();
         let strength = if av.evade { share } else { 0.0 };
-        let tangent = self.path_velocity();
+        // The path's direction, for the bypass of a still hand; no work without a hand.
+        let tangent = now.map_or(Vector3::zeros(), |_| self.path_velocity());
         self.evasion
             .retarget(&c, &tangent, now.as_ref(), strength, &av);
         self.evasion.advance(&c, &v, dt, &av);
