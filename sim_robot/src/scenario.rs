@@ -222,6 +222,31 @@ hold_s = 3
     }
 
     #[test]
+    fn the_tremor_moves_the_hand_within_its_amplitude() {
+        let still = Scenario::parse(MINIMAL, "t").unwrap();
+        let shaky = Scenario::parse(
+            &format!("{MINIMAL}[hand_tremor]\namplitude_m = 0.01\nseed = 3\n"),
+            "t",
+        )
+        .unwrap();
+        let dir = Path::new(".");
+        let (a, b) = (
+            still.hand_trajectory(dir).unwrap(),
+            shaky.hand_trajectory(dir).unwrap(),
+        );
+        // While the hand rests (arrived at 2 s, leaves at 5 s).
+        let offsets: Vec<f64> = (0..300)
+            .map(|k| 2.2 + 0.01 * k as f64)
+            .map(|t| (b.at(t).unwrap() - a.at(t).unwrap()).amax())
+            .collect();
+        assert!(offsets.iter().all(|d| *d <= 0.01 + 1e-12), "{offsets:?}");
+        assert!(
+            offsets.iter().any(|d| *d > 0.003),
+            "the tremor moves the hand"
+        );
+    }
+
+    #[test]
     fn malformed_scenarios_name_the_field() {
         for (edit, field) in [
             (
