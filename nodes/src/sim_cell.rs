@@ -29,7 +29,8 @@ use sim_robot::{PandaConfig, SimBackend};
 use crate::common::Common;
 use crate::sim_frames;
 
-/// No command for this long: the bridge is gone (its 1 kHz stream has stopped) (ns).
+/// No command for this long: the bridge may be gone (its 1 kHz stream has stopped), so the
+/// state is published without one (ns).
 const BRIDGE_GONE_NS: u64 = 20_000_000;
 
 /// `[sim_robot]` process settings.
@@ -114,7 +115,7 @@ pub fn run(common: &Common) -> Result<()> {
     let mut in_error = false;
     let mut t0: Option<u64> = None;
     let mut last_command = 0u64;
-    let mut stream_lost = false;
+    let mut last_cycle: Option<u64> = None;
     let mut done_at: Option<f64> = None;
     let mut goal = None::<Vector3<f64>>;
     let mut done = false;
@@ -133,7 +134,17 @@ pub fn run(common: &Common) -> Result<()> {
         while let Some(cmd) = commands.receive()? {
             any = true;
             last_command = now;
-            stream_lost = false;
+            // A new bridge's stream counts its cycles from 1 again: the old stream has ended,
+            // and the robot ends that motion at rest where it stands (as a real Panda stops
+            // when its packets cease), so the new stream starts a new motion. Judged by the
+            // stream itself, never by the time since the last command (a stall of this
+            // process would look the same).
+            if last_cycle.is_some_and(|c| cmd.cycle <= c) && !in_error {
+                robot.stream_lost();
+                meas = robot.read()?;
+                tracing::warn!("a new command stream: the robot's motion starts anew at rest");
+            }
+            last_cycle = Some(cmd.cycle);
             if cmd.flags & command_flags::RECOVER != 0 && in_error {
                 robot.recover()?;
                 in_error = false;
@@ -160,12 +171,6 @@ pub fn run(common: &Common) -> Result<()> {
             feedback.send(st)?;
         }
         let gone = t0.is_some() && now.saturating_sub(last_command) > BRIDGE_GONE_NS;
-        if gone && !stream_lost {
-            robot.stream_lost();
-            meas = robot.read()?;
-            stream_lost = true;
-            tracing::warn!("no command for 20 ms: the robot ends its motion at rest");
-        }
         if !any && (t0.is_none() || gone) {
             // Until a bridge runs, and whenever it has gone silent (killed, restarting), keep
             // publishing the robot's state: a new subscriber receives it with the next sample,

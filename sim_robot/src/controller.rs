@@ -214,9 +214,9 @@ impl SimPanda {
         self.missed = 0;
     }
 
-    /// The command stream stopped (its sender died): the robot ends the motion at rest where
-    /// it stands, as a real Panda stops when its packets cease, and the next command starts a
-    /// new motion. An error in force stays. (A real Panda also reports
+    /// The command stream ended (its sender died; a new one begins): the robot ends the motion
+    /// at rest where it stands, as a real Panda stops when its packets cease, and the next
+    /// command starts a new motion. An error in force stays. (A real Panda also reports
     /// `communication_constraints_violation`, which the bridge recovers; the simulation keeps
     /// the takeover clean so that the run's limit count stays the commanded stream's.)
     pub fn stream_lost(&mut self) {
