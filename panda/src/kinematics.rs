@@ -3,8 +3,8 @@
 //! comfortable posture and the commanded elbow (joint 3), as a Cartesian pose interface needs.
 
 use nalgebra::{
-    Isometry3, Matrix6, Matrix6x1, Quaternion, SMatrix, SVector, Translation3, UnitQuaternion,
-    Vector3, Vector6,
+    Isometry3, Matrix6, Matrix6x1, Matrix6x3, Quaternion, SMatrix, SVector, Translation3,
+    UnitQuaternion, Vector3, Vector6,
 };
 
 use crate::spec::{DH_A, DH_ALPHA, DH_D, DOF, FLANGE_D, Q_HOME};
@@ -63,6 +63,33 @@ pub fn jacobian(q: &Joints) -> (Jacobian, Isometry3<f64>) {
         j.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
     }
     (j, frames[DOF])
+}
+
+/// The six joints that move under a Cartesian pose command: the Panda's own inverse
+/// kinematics holds joint 3 (the elbow).
+pub const ELBOW_HELD_MOVING: [usize; 6] = [0, 1, 3, 4, 5, 6];
+
+/// Flange translation to joint rates with the orientation and the elbow (joint 3) held:
+/// `q̇ = M v`, `M = [J without column 3]⁻¹ [I₃; 0]` (6×3, rows in [`ELBOW_HELD_MOVING`]
+/// order). `None` where the six joints are singular.
+pub fn elbow_held_map(j: &Jacobian) -> Option<Matrix6x3<f64>> {
+    let mut a = Matrix6::<f64>::zeros();
+    for (c, &k) in ELBOW_HELD_MOVING.iter().enumerate() {
+        a.set_column(c, &j.column(k));
+    }
+    let m: Matrix6x3<f64> = a.try_inverse()?.fixed_columns::<3>(0).into_owned();
+    m.iter().all(|x| x.is_finite()).then_some(m)
+}
+
+/// The seven joint rates of a flange translation `v` through an [`elbow_held_map`] (joint 3's
+/// rate is 0).
+pub fn elbow_held_rates(m: &Matrix6x3<f64>, v: &Vector3<f64>) -> Joints {
+    let dq6 = m * v;
+    let mut dq = Joints::zeros();
+    for (c, &k) in ELBOW_HELD_MOVING.iter().enumerate() {
+        dq[k] = dq6[c];
+    }
+    dq
 }
 
 /// Pose error `[p_des − p; log(R_des Rᵀ)]` (base frame).

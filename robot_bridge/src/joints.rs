@@ -12,12 +12,9 @@
 //! the curvature term, `q̈ = M a + Ṁ v`, with `Ṁ` from the previous cycle's map; jerk is bounded
 //! by `M j` alone (the robot's own low-pass filter and the margin take the rest).
 
-use nalgebra::{Matrix3x6, Matrix6, Matrix6x3, Vector3, Vector6};
-use panda::kinematics::{Joints, jacobian};
+use nalgebra::{Matrix3x6, Matrix6x3, Vector3, Vector6};
+use panda::kinematics::{ELBOW_HELD_MOVING as MOVING, Joints, elbow_held_map, jacobian};
 use panda::{DDDQ_MAX, DDQ_MAX, DQ_MAX};
-
-/// The six joints that move (joint 3, the elbow, is held).
-const MOVING: [usize; 6] = [0, 1, 3, 4, 5, 6];
 
 /// Cartesian translation to joint motion at one configuration, with the joint limits it must
 /// respect.
@@ -47,15 +44,7 @@ impl JointMap {
         dt: f64,
     ) -> Option<Self> {
         let (j, _) = jacobian(&Joints::from_row_slice(q));
-        let mut a = Matrix6::<f64>::zeros();
-        for (c, &k) in MOVING.iter().enumerate() {
-            a.set_column(c, &j.column(k));
-        }
-        let inv = a.try_inverse()?;
-        let m: Matrix6x3<f64> = inv.fixed_columns::<3>(0).into_owned();
-        if !m.iter().all(|x| x.is_finite()) {
-            return None;
-        }
+        let m = elbow_held_map(&j)?;
         let curvature = match prev {
             Some(p) if dt > 0.0 => (m - p.m) * v / dt,
             _ => Vector6::zeros(),
@@ -73,6 +62,11 @@ impl JointMap {
     /// Joint velocities for a Cartesian velocity (the six moving joints, rad/s).
     pub fn joint_velocity(&self, v: &Vector3<f64>) -> Vector6<f64> {
         self.m * v
+    }
+
+    /// The seven joint rates for a Cartesian velocity (joint 3's is 0; rad/s).
+    pub fn joint_rates(&self, v: &Vector3<f64>) -> Joints {
+        panda::kinematics::elbow_held_rates(&self.m, v)
     }
 
     /// The largest `s ≥ 0` with `|(m d)_i| s ≤ limit_i − offset_i` for every joint.
