@@ -300,7 +300,7 @@ pub struct RobotState {
 /// Ground truth of the simulated cell (simulation only).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("hrc::GroundTruth/v1")]
+#[type_name("hrc::GroundTruth/v2")]
 pub struct GroundTruth {
     /// Header.
     pub header: Header,
@@ -310,6 +310,8 @@ pub struct GroundTruth {
     pub hand: [f64; 3],
     /// Simulated flange position (m).
     pub ee: [f64; 3],
+    /// Simulated joint positions (rad): where the whole arm is.
+    pub q: [f64; 7],
     /// 1 when a hand is in the cell.
     pub hand_present: u32,
     /// 1 once the scenario's hand motion has ended.

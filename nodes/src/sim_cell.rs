@@ -214,6 +214,7 @@ pub fn run(common: &Common) -> Result<()> {
                 scenario_time_s: t,
                 hand: h_now.map_or([0.0; 3], Into::into),
                 ee: ee.into(),
+                q: meas.q,
                 hand_present: h_now.is_some() as u32,
                 hand_done: (t > hand_end) as u32,
                 finished: finished as u32,

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Write the harder half of the default suite (sim_robot/scenarios/15_*.toml ... 29_*.toml).
 
-Fast reaches from several sides and heights in both pass directions, darts onto a still robot
+Fast reaches from the operator's side (away from the robot's base: a hand cannot come through
+the arm), from above, below and along the path, in both pass directions, darts onto a still robot
 (at the start and at the end of a pass, where the minimum-jerk time law rests), hands passing
 through the EE's nominal position, hands resting 5-12 cm off the path, and fast random
 reaching with several seeds. Timings are set from the nominal schedule of the default task
@@ -113,12 +114,12 @@ def scenarios():
     # Reaches onto the path where the robot is due, arriving 3 cm above it.
     yield "15_reach_side_fast_forward", reach(
         "reach-side-fast-forward",
-        "A fast reach from the base side onto the path where the robot is due (forward pass).",
+        "A fast reach from the operator's side onto the path where the robot is due (forward pass).",
         15, 0.4, [0.0, 0.45, 0.0], [0.0, 0.0, 0.03], at_time(0.4, 0) - 0.5, 0.45, 1.0)
     yield "16_reach_side_fast_backward", reach(
         "reach-side-fast-backward",
-        "A fast reach from the far side onto the path where the robot is due (backward pass).",
-        16, 0.6, [0.0, -0.45, 0.05], [0.0, 0.0, 0.03], at_time(0.6, 1) - 0.6, 0.56, 1.0)
+        "A fast reach along the path, from where the robot is heading, onto where it is due (backward pass).",
+        16, 0.6, [0.45, 0.0, 0.05], [0.0, 0.0, 0.03], at_time(0.6, 1) - 0.6, 0.56, 1.0)
     yield "17_reach_above_forward", reach(
         "reach-above-forward",
         "A reach straight down from 45 cm above the path onto it (forward pass).",
@@ -135,16 +136,16 @@ def scenarios():
     yield "20_dart_still_start", reach(
         "dart-still-start",
         "A dart onto the robot before it has left the start of the task.",
-        20, 0.0, [0.2, -0.35, 0.15], [0.0, 0.0, 0.02], 0.0, 0.42, 0.8)
+        20, 0.0, [0.2, 0.35, 0.15], [0.0, 0.0, 0.02], 0.0, 0.42, 0.8)
     # Hands passing through the EE's nominal position.
     yield "21_through_ee_forward", through(
         "through-ee-forward",
         "The hand passes straight through where the robot is due, 5 cm above the path (forward pass).",
-        21, 0.5, [0.0, 0.5, 0.05], [0.0, -0.5, 0.05], 2, 1.5)
+        21, 0.5, [0.0, 0.5, 0.05], [0.0, -0.3, 0.05], 2, 1.5)
     yield "22_through_ee_backward_fast", through(
         "through-ee-backward-fast",
         "The hand passes straight through where the robot is due at 2 m/s (backward pass).",
-        22, 0.35, [0.1, -0.5, 0.0], [-0.1, 0.5, 0.0], 1, 2.0)
+        22, 0.35, [0.1, 0.5, 0.0], [-0.1, -0.3, 0.0], 1, 2.0)
     yield "23_through_ee_diagonal", through(
         "through-ee-diagonal",
         "A diagonal pass from above through where the robot is due at 1.2 m/s (forward pass).",
@@ -164,8 +165,8 @@ def scenarios():
         26, 0.45, [0.0, 0.45, -0.1], [0.0, 0.0, -0.07], 9.0, 1.0, 4.0, tremor=0.005)
     yield "27_rest_9cm_front_side", reach(
         "rest-9cm-front-side",
-        "The hand rests 9 cm beside the path on the far side, slightly above it, for 5 s.",
-        27, 0.6, [0.0, -0.45, 0.1], [0.0, -0.09, 0.02], 3.0, 1.0, 5.0, tremor=0.005)
+        "The hand comes down from above to rest 9 cm beside the path on the robot's side, slightly above it, for 5 s.",
+        27, 0.6, [0.0, -0.09, 0.45], [0.0, -0.09, 0.02], 3.0, 1.0, 5.0, tremor=0.005)
     # Fast random reaching close to the path.
     yield "28_random_fast_1", random(
         "random-fast-1", "Fast random reaching close to the path (seed 31).",

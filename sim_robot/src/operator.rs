@@ -22,11 +22,14 @@ pub struct Anchor {
 }
 
 impl Anchor {
-    /// Horizontal unit vector across the path (`z × tangent`), the side the hand comes from.
+    /// Horizontal unit vector across the path (`±z × tangent`), the side the hand comes from:
+    /// the side away from the robot's base, where the operator is (a hand cannot come through
+    /// the arm).
     pub fn across(&self) -> Vector3<f64> {
         let n = Vector3::z().cross(&self.tangent);
         if n.norm() > 1e-9 {
-            n.normalize()
+            let n = n.normalize();
+            if n.x * self.point.x + n.y * self.point.y < 0.0 { -n } else { n }
         } else {
             Vector3::x()
         }
@@ -80,7 +83,8 @@ pub enum HandMotion {
         /// How long it rests (s).
         hold_s: f64,
     },
-    /// Crosses the path at speed through the anchor.
+    /// Crosses the path at speed through the anchor, from 0.6 m on the operator's side to 0.3 m
+    /// past it.
     Crossing {
         /// Path parameter of the anchor.
         at_s: f64,
@@ -504,9 +508,10 @@ impl HandMotion {
                 }
                 non_negative("start_s", start_s)?;
                 let c = anchor.point + up * height_m;
+                // From the operator's side to 0.3 m past the path, short of the robot's base.
                 vec![
                     (start_s, c + side * 0.6, Join::Linear),
-                    (start_s + 1.2 / speed_mps, c - side * 0.6, Join::Linear),
+                    (start_s + 0.9 / speed_mps, c - side * 0.3, Join::Linear),
                 ]
             }
             HandMotion::ApproachRetreat {

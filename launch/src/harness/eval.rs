@@ -61,7 +61,7 @@ pub struct Row {
     pub ssm: bool,
     /// Runs.
     pub runs: usize,
-    /// Encounters, all runs.
+    /// Encounters, all runs (whole arm: the headline).
     pub encounters: u32,
     /// Robot-caused encounters, all runs.
     pub robot_caused: u32,
@@ -89,14 +89,30 @@ pub struct Row {
     pub passed_pct: f64,
     /// Mean task-time overhead versus nominal (%), completed runs.
     pub time_overhead_pct: f64,
-    /// Smallest distance over all runs (m).
+    /// Smallest gap between the hand and the arm over all runs (m).
     pub min_distance_m: Option<f64>,
+    /// The paper's hand-to-flange figures beside the whole arm's.
+    #[serde(default)]
+    pub flange: FlangeRow,
     /// Limit violations, all runs.
     pub limit_violations: u64,
     /// Real-time factor per core: simulated seconds over the wall seconds of the runs.
     pub speedup: f64,
     /// Simulated seconds, all runs.
     pub simulated_s: f64,
+}
+
+/// The hand-to-flange figures of a [`Row`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct FlangeRow {
+    /// Encounters, all runs.
+    pub encounters: u32,
+    /// rho over all encounters (%).
+    pub rho_pct: Option<f64>,
+    /// Robot-caused encounters.
+    pub robot_caused: u32,
+    /// Smallest hand-to-flange distance (m).
+    pub min_distance_m: Option<f64>,
 }
 
 fn mean_sd(v: &[f64]) -> (f64, f64) {
@@ -230,12 +246,12 @@ pub fn per_scenario(
 /// A Markdown table of per-scenario rows: safety and productivity side by side.
 pub fn scenario_table(rows: &[ScenarioRow]) -> String {
     let mut s = String::from(
-        "| scenario | controller | xi | encounters | rho (%) | robot-caused | min dist (m) | time overhead (%) | passed (%) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| scenario | controller | xi | encounters | rho (%) | robot-caused | min gap (m) | flange: enc. | rho (%) | robot-caused | min dist (m) | time overhead (%) | passed (%) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.0} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.0} |\n",
             r.scenario,
             r.row.controller,
             opt(r.row.xi, 2),
@@ -243,6 +259,10 @@ pub fn scenario_table(rows: &[ScenarioRow]) -> String {
             opt(r.row.rho_pct, 1),
             r.row.robot_caused,
             opt(r.row.min_distance_m, 3),
+            r.row.flange.encounters,
+            opt(r.row.flange.rho_pct, 1),
+            r.row.flange.robot_caused,
+            opt(r.row.flange.min_distance_m, 3),
             r.row.time_overhead_pct,
             r.row.passed_pct,
         );
@@ -257,6 +277,17 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
     let encounters: u32 = runs.iter().map(|r| r.metrics.encounters).sum();
     let safe: u32 = runs.iter().map(|r| r.metrics.safe_encounters).sum();
     let robot_caused: u32 = runs.iter().map(|r| r.metrics.robot_caused).sum();
+    let f_enc: u32 = runs.iter().map(|r| r.metrics.flange.encounters).sum();
+    let f_safe: u32 = runs.iter().map(|r| r.metrics.flange.safe_encounters).sum();
+    let flange = FlangeRow {
+        encounters: f_enc,
+        rho_pct: (f_enc > 0).then(|| 100.0 * f_safe as f64 / f_enc as f64),
+        robot_caused: runs.iter().map(|r| r.metrics.flange.robot_caused).sum(),
+        min_distance_m: runs
+            .iter()
+            .filter_map(|r| r.metrics.flange.min_distance_m)
+            .reduce(f64::min),
+    };
     let dl: Vec<f64> = runs.iter().map(|r| r.metrics.delta_l).collect();
     let stops: Vec<f64> = runs
         .iter()
@@ -299,6 +330,7 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
             .iter()
             .filter_map(|r| r.metrics.min_distance_m)
             .reduce(f64::min),
+        flange,
         limit_violations: runs.iter().map(|r| r.metrics.limit_violations).sum(),
         speedup: simulated / runs.iter().map(|r| r.wall_s).sum::<f64>(),
         simulated_s: simulated,
@@ -321,11 +353,11 @@ pub fn table(rows: &[Row]) -> String {
     if relative {
         s += " overhead / ssm-stop's |";
     }
-    s += " min dist (m) | limit viol. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|";
+    s += " min gap (m) | flange: rho (%) | robot-caused | min dist (m) | limit viol. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|";
     if relative {
         s += "---|";
     }
-    s += "---|---|\n";
+    s += "---|---|---|---|---|\n";
     for r in rows {
         let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
         s += &format!(
@@ -358,7 +390,15 @@ pub fn table(rows: &[Row]) -> String {
                 _ => " – |".into(),
             };
         }
-        s += &format!(" {} | {} |\n", opt(r.min_distance_m, 3), r.limit_violations);
+        s += &format!(
+            " {} | {} ({}) | {} | {} | {} |\n",
+            opt(r.min_distance_m, 3),
+            opt(r.flange.rho_pct, 2),
+            r.flange.encounters,
+            r.flange.robot_caused,
+            opt(r.flange.min_distance_m, 3),
+            r.limit_violations
+        );
     }
     s
 }

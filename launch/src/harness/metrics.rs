@@ -1,44 +1,83 @@
-//! The paper's Table 1 metrics, with our definitions (`docs/design.md` §7).
+//! The paper's Table 1 metrics, with our definitions (`docs/design.md` §7), for the whole arm
+//! (the headline) and for the flange alone (the paper's).
 //!
-//! * `rho`: share of encounters in which the true hand-to-EE distance stayed at or above the
-//!   safety distance (0.10 m). An encounter starts when the distance first drops below the
-//!   engagement distance (0.30 m) and ends when it rises above it plus a 0.05 m hysteresis.
+//! * `rho`: share of encounters in which the hand stayed at or beyond the safety distance. An
+//!   encounter starts when the distance first drops below the engagement distance and ends
+//!   when it rises above it plus a 0.05 m hysteresis. For the flange the distance is the
+//!   paper's, hand (marker) to flange, with 0.30 m and 0.10 m. For the whole arm it is the gap
+//!   between the hand's sphere (0.04 m) and the arm's capsules (`panda::arm`), with 0.20 m and
+//!   0 m: for a hand at the flange (its capsule 0.06 m) these are the flange's 0.30 m and
+//!   0.10 m, so a hand at the flange counts the same in both, and a hand at the elbow, the
+//!   forearm or the wrist counts at all.
 //! * `delta_l`: mean distance of the measured EE from the nominal path (sampled every 10 ms
 //!   until the task is done), divided by the nominal path length.
 //! * `t_stop_s`: from the moment a risk is perceived (`alpha_hat` falls below 0.99 while the
 //!   robot moves freely) until `alpha` reaches 0, averaged over the events where it does; `null`
 //!   if it never does.
 //! * `t_comp_us_p50/p99`: compute time of one controller step.
-//! * `robot_caused`: encounters in which, inside the safety distance, the EE moved toward the
-//!   hand faster than 0.05 m/s (its velocity, by backward difference of the measured position,
-//!   projected on the unit vector to the hand). ISO/TS 15066 accepts a hand moving into a robot
-//!   at rest, never the robot closing in; rho keeps the paper's definition beside it.
+//! * `robot_caused`: encounters in which, inside the safety distance, the robot's nearest point
+//!   moved toward the hand faster than 0.05 m/s (its velocity by backward difference of the
+//!   measured flange, or of the same point of the same capsule, projected on the unit vector to
+//!   the hand). ISO/TS 15066 accepts a hand moving into a robot at rest, never the robot closing
+//!   in; rho keeps the paper's definition beside it.
 //! * `min_distance_m`, `completed`, `task_time_s`, `nominal_task_time_s`, `limit_violations`
 //!   (commanded stream beyond the Panda's Cartesian limits, or an error from the robot).
 
 use nalgebra::Vector3;
+use panda::arm::{ArmModel, ArmPose};
+use panda::kinematics::Joints;
 use serde::Serialize;
 
 use nodes::stages::controllers::Output;
 
-/// Engagement distance (m).
+/// Engagement distance, hand to flange (m).
 pub const ENGAGEMENT_M: f64 = 0.30;
 /// Hysteresis on leaving an encounter (m).
 pub const HYSTERESIS_M: f64 = 0.05;
-/// Safety distance (m).
+/// Safety distance, hand to flange (m).
 pub const SAFETY_M: f64 = 0.10;
+/// Radius of the hand's sphere for the whole-arm distance (m).
+pub const HAND_RADIUS_M: f64 = 0.04;
+/// Radius of the capsule at the flange (m).
+const FLANGE_CAPSULE_M: f64 = panda::arm::PANDA_CAPSULES[4].radius;
+/// Engagement distance of the whole arm: the gap between the hand's sphere and the capsules (m).
+pub const ARM_ENGAGEMENT_M: f64 = 0.20;
+/// Safety distance of the whole arm (gap, m): the flange's 0.10 m less the hand's and the
+/// flange capsule's radii.
+pub const ARM_SAFETY_M: f64 = 0.0;
 /// Inside the safety distance, an EE approaching the hand faster than this makes the encounter
 /// robot-caused (m/s).
 pub const ROBOT_CAUSED_MPS: f64 = 0.05;
 
-/// Metrics of one run; serialises to exactly the keys `hrc sim --json` prints.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct RunMetrics {
+/// The safety figures of one distance (the whole arm's or the flange's).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SafetyFigures {
     /// Share of safe encounters (`null` without encounters).
     pub rho: Option<f64>,
     /// Encounters.
     pub encounters: u32,
-    /// Encounters in which the EE closed in on the hand inside the safety distance.
+    /// Encounters in which the robot closed in on the hand inside the safety distance.
+    pub robot_caused: u32,
+    /// Smallest distance (m).
+    pub min_distance_m: Option<f64>,
+    /// Engagement distance used (m).
+    pub engagement_distance_m: f64,
+    /// Safety distance used (m).
+    pub safety_distance_m: f64,
+    /// Safe encounters (for aggregation).
+    #[serde(skip)]
+    pub safe_encounters: u32,
+}
+
+/// Metrics of one run; serialises to exactly the keys `hrc sim --json` prints. The top-level
+/// safety figures are the whole arm's; `flange` holds the paper's hand-to-flange ones.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunMetrics {
+    /// Share of safe encounters (`null` without encounters), whole arm.
+    pub rho: Option<f64>,
+    /// Encounters, whole arm.
+    pub encounters: u32,
+    /// Encounters in which the arm closed in on the hand inside the safety distance.
     pub robot_caused: u32,
     /// Normalised mean path deviation.
     pub delta_l: f64,
@@ -48,7 +87,7 @@ pub struct RunMetrics {
     pub t_comp_us_p50: f64,
     /// 99th percentile controller step (µs).
     pub t_comp_us_p99: f64,
-    /// Smallest true hand-to-EE distance (m).
+    /// Smallest true gap between the hand and the arm (m).
     pub min_distance_m: Option<f64>,
     /// Every pass done.
     pub completed: bool,
@@ -58,11 +97,13 @@ pub struct RunMetrics {
     pub nominal_task_time_s: f64,
     /// Limit violations.
     pub limit_violations: u64,
-    /// Engagement distance used (m).
+    /// Engagement distance used, whole arm (m).
     pub engagement_distance_m: f64,
-    /// Safety distance used (m).
+    /// Safety distance used, whole arm (m).
     pub safety_distance_m: f64,
-    /// Safe encounters (for aggregation).
+    /// The paper's figures: hand to flange.
+    pub flange: SafetyFigures,
+    /// Safe encounters, whole arm (for aggregation).
     #[serde(skip)]
     pub safe_encounters: u32,
     /// Every stop time (for aggregation).
@@ -74,9 +115,98 @@ pub struct RunMetrics {
 }
 
 impl RunMetrics {
-    /// No encounter went below the safety distance, and the robot never broke a limit.
+    /// No encounter went below the safety distance (whole arm), and the robot never broke a
+    /// limit.
     pub fn safe(&self) -> bool {
         self.safe_encounters == self.encounters && self.limit_violations == 0
+    }
+
+    /// The whole arm's figures.
+    pub fn arm(&self) -> SafetyFigures {
+        SafetyFigures {
+            rho: self.rho,
+            encounters: self.encounters,
+            robot_caused: self.robot_caused,
+            min_distance_m: self.min_distance_m,
+            engagement_distance_m: self.engagement_distance_m,
+            safety_distance_m: self.safety_distance_m,
+            safe_encounters: self.safe_encounters,
+        }
+    }
+}
+
+/// Encounters of one distance: entered below the engagement distance, left above it plus the
+/// hysteresis, safe if the distance never fell below the safety distance, robot-caused if the
+/// robot approached faster than [`ROBOT_CAUSED_MPS`] inside it.
+#[derive(Debug, Clone, Copy)]
+struct EncounterCounter {
+    engagement: f64,
+    safety: f64,
+    in_encounter: Option<f64>,
+    caused: bool,
+    encounters: u32,
+    safe: u32,
+    robot_caused: u32,
+    min: Option<f64>,
+}
+
+impl EncounterCounter {
+    fn new(engagement: f64, safety: f64) -> Self {
+        Self {
+            engagement,
+            safety,
+            in_encounter: None,
+            caused: false,
+            encounters: 0,
+            safe: 0,
+            robot_caused: 0,
+            min: None,
+        }
+    }
+
+    /// One sample: distance `d` and the robot's speed towards the hand (if known).
+    fn observe(&mut self, d: f64, approach: Option<f64>) {
+        if d < self.safety && approach.is_some_and(|v| v > ROBOT_CAUSED_MPS) {
+            self.caused = true;
+        }
+        self.min = Some(self.min.map_or(d, |m| m.min(d)));
+        match self.in_encounter {
+            None if d < self.engagement => self.in_encounter = Some(d),
+            Some(m) if d > self.engagement + HYSTERESIS_M => self.close(m),
+            Some(m) => self.in_encounter = Some(m.min(d)),
+            None => {}
+        }
+    }
+
+    /// The hand left the cell.
+    fn leave(&mut self) {
+        if let Some(m) = self.in_encounter {
+            self.close(m);
+        }
+    }
+
+    fn close(&mut self, min: f64) {
+        self.in_encounter = None;
+        self.encounters += 1;
+        if std::mem::take(&mut self.caused) {
+            self.robot_caused += 1;
+        }
+        if min >= self.safety {
+            self.safe += 1;
+        }
+    }
+
+    fn figures(mut self) -> SafetyFigures {
+        self.leave();
+        SafetyFigures {
+            rho: (self.encounters > 0).then(|| self.safe as f64 / self.encounters as f64),
+            encounters: self.encounters,
+            robot_caused: self.robot_caused,
+            min_distance_m: self.min,
+            engagement_distance_m: self.engagement,
+            safety_distance_m: self.safety,
+            safe_encounters: self.safe,
+        }
     }
 }
 
@@ -163,17 +293,15 @@ pub struct MetricsBuilder {
     near_segment: usize,
     length: f64,
     nominal_time: f64,
-    in_encounter: Option<f64>,
-    encounter_robot_caused: bool,
-    robot_caused: u32,
+    flange: EncounterCounter,
+    arm: EncounterCounter,
+    model: ArmModel,
     prev_ee: Option<(f64, Vector3<f64>)>,
-    encounters: u32,
-    safe: u32,
+    prev_arm: Option<(f64, ArmPose)>,
     dev_sum: f64,
     dev_n: u64,
     ticks: u64,
     done: bool,
-    min_distance: Option<f64>,
     compute: ComputeStats,
     risk_since: Option<f64>,
     armed: bool,
@@ -190,17 +318,15 @@ impl MetricsBuilder {
             near_segment: 0,
             length,
             nominal_time,
-            in_encounter: None,
-            encounter_robot_caused: false,
-            robot_caused: 0,
+            flange: EncounterCounter::new(ENGAGEMENT_M, SAFETY_M),
+            arm: EncounterCounter::new(ARM_ENGAGEMENT_M, ARM_SAFETY_M),
+            model: ArmModel::default(),
             prev_ee: None,
-            encounters: 0,
-            safe: 0,
+            prev_arm: None,
             dev_sum: 0.0,
             dev_n: 0,
             ticks: 0,
             done: false,
-            min_distance: None,
             compute: ComputeStats::default(),
             risk_since: None,
             armed: true,
@@ -269,8 +395,15 @@ impl MetricsBuilder {
         self.violations += 1;
     }
 
-    /// Every 1 ms tick.
-    pub fn tick(&mut self, t: f64, ee: &Vector3<f64>, hand: Option<&Vector3<f64>>) {
+    /// Every 1 ms tick: the measured flange `ee`, the measured joints `q` (the whole arm; with
+    /// none, only the flange is seen) and the true hand.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        ee: &Vector3<f64>,
+        q: Option<&[f64; 7]>,
+        hand: Option<&Vector3<f64>>,
+    ) {
         self.time = t;
         self.ticks += 1;
         if !self.done && self.ticks.is_multiple_of(10) {
@@ -282,49 +415,42 @@ impl MetricsBuilder {
             Some((t0, p0)) if t > t0 => Some((ee - p0) / (t - t0)),
             _ => None,
         };
+        let arm = q.map(|q| self.model.place(&Joints::from_row_slice(q)));
+        let prev_arm = match arm {
+            Some(a) => self.prev_arm.replace((t, a)),
+            None => self.prev_arm.take(),
+        };
         let Some(h) = hand else {
-            if let Some(m) = self.in_encounter.take() {
-                self.close(m);
-            }
+            self.flange.leave();
+            self.arm.leave();
             return;
         };
-        let d = (h - ee).norm();
-        if d < SAFETY_M
-            && d > 0.0
-            && let Some(v) = velocity
-            && v.dot(&((h - ee) / d)) > ROBOT_CAUSED_MPS
-        {
-            self.encounter_robot_caused = true;
-        }
-        self.min_distance = Some(self.min_distance.map_or(d, |m| m.min(d)));
-        match self.in_encounter {
-            None if d < ENGAGEMENT_M => self.in_encounter = Some(d),
-            Some(m) if d > ENGAGEMENT_M + HYSTERESIS_M => self.close(m),
-            Some(m) => self.in_encounter = Some(m.min(d)),
-            None => {}
-        }
-    }
-
-    fn close(&mut self, min: f64) {
-        self.in_encounter = None;
-        self.encounters += 1;
-        if std::mem::take(&mut self.encounter_robot_caused) {
-            self.robot_caused += 1;
-        }
-        if min >= SAFETY_M {
-            self.safe += 1;
+        let e = h - ee;
+        let d = e.norm();
+        let approach = velocity.filter(|_| d > 0.0).map(|v| v.dot(&(e / d)));
+        self.flange.observe(d, approach);
+        match arm {
+            Some(a) => {
+                let c = a.closest(h, HAND_RADIUS_M);
+                // The same material point of the same capsule one tick earlier.
+                let approach = prev_arm.filter(|(t0, _)| t > *t0).map(|(t0, p)| {
+                    let v = (a.segment_point(c.link, c.s) - p.segment_point(c.link, c.s)) / (t - t0);
+                    v.dot(&c.normal)
+                });
+                self.arm.observe(c.gap, approach);
+            }
+            // Without joints the flange stands for the arm (its capsule and the hand's sphere).
+            None => self.arm.observe(d - HAND_RADIUS_M - FLANGE_CAPSULE_M, approach),
         }
     }
 
     /// The final figures; `done_at` is when every pass was done, `duration` the run's length.
-    pub fn finish(mut self, done_at: Option<f64>, duration: f64) -> RunMetrics {
-        if let Some(m) = self.in_encounter.take() {
-            self.close(m);
-        }
+    pub fn finish(self, done_at: Option<f64>, duration: f64) -> RunMetrics {
+        let arm = self.arm.figures();
         RunMetrics {
-            rho: (self.encounters > 0).then(|| self.safe as f64 / self.encounters as f64),
-            encounters: self.encounters,
-            robot_caused: self.robot_caused,
+            rho: arm.rho,
+            encounters: arm.encounters,
+            robot_caused: arm.robot_caused,
             delta_l: if self.dev_n > 0 {
                 self.dev_sum / self.dev_n as f64 / self.length
             } else {
@@ -334,14 +460,15 @@ impl MetricsBuilder {
                 .then(|| self.stops.iter().sum::<f64>() / self.stops.len() as f64),
             t_comp_us_p50: self.compute.quantile_us(0.5),
             t_comp_us_p99: self.compute.quantile_us(0.99),
-            min_distance_m: self.min_distance,
+            min_distance_m: arm.min_distance_m,
             completed: done_at.is_some(),
             task_time_s: done_at.unwrap_or(duration),
             nominal_task_time_s: self.nominal_time,
             limit_violations: self.violations,
-            engagement_distance_m: ENGAGEMENT_M,
-            safety_distance_m: SAFETY_M,
-            safe_encounters: self.safe,
+            engagement_distance_m: arm.engagement_distance_m,
+            safety_distance_m: arm.safety_distance_m,
+            flange: self.flange.figures(),
+            safe_encounters: arm.safe_encounters,
             stop_times: self.stops,
             compute: self.compute,
         }
@@ -398,12 +525,63 @@ mod tests {
             .iter()
             .enumerate()
         {
-            m.tick(k as f64, &ee, Some(&Vector3::new(*d, 0.0, 0.0)));
+            m.tick(k as f64, &ee, None, Some(&Vector3::new(*d, 0.0, 0.0)));
         }
         let r = m.finish(Some(1.0), 1.0);
+        assert_eq!((r.flange.encounters, r.flange.safe_encounters), (2, 1));
+        assert_eq!(r.flange.rho, Some(0.5));
+        assert_eq!(r.flange.min_distance_m, Some(0.08));
+        // Without joints the flange's capsule stands for the arm: the same encounters.
         assert_eq!((r.encounters, r.safe_encounters), (2, 1));
-        assert_eq!(r.rho, Some(0.5));
-        assert_eq!(r.min_distance_m, Some(0.08));
+        assert!((r.min_distance_m.unwrap() - (0.08 - 0.10)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_hand_at_the_elbow_is_an_encounter_of_the_arm_only() {
+        let path = [Vector3::zeros(), Vector3::x()];
+        let q = panda::Q_HOME;
+        let arm = ArmModel::default().place(&Joints::from_row_slice(&q));
+        let ee = arm.segments[4].1;
+        let elbow = arm.segments[2].0;
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        // A hand coming from 0.5 m beside the elbow to 0.10 m of its axis and back (the arm
+        // at rest); the flange is more than 0.4 m away all along.
+        for k in 0..=800 {
+            let x = 0.5 - 0.4 * (1.0 - ((k as f64 - 400.0) / 400.0).abs());
+            let hand = elbow + Vector3::new(0.0, x, 0.0);
+            assert!((hand - ee).norm() > ENGAGEMENT_M + HYSTERESIS_M);
+            m.tick(k as f64 * 1e-3, &ee, Some(&q), Some(&hand));
+        }
+        let r = m.finish(None, 1.0);
+        assert_eq!(r.flange.encounters, 0);
+        assert_eq!((r.encounters, r.safe_encounters, r.robot_caused), (1, 0, 0));
+        assert!((r.min_distance_m.unwrap() - (0.10 - 0.08 - HAND_RADIUS_M)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn an_arm_sweeping_into_a_still_hand_is_robot_caused() {
+        let path = [Vector3::zeros(), Vector3::x()];
+        let mut q = panda::Q_HOME;
+        let arm = ArmModel::default().place(&Joints::from_row_slice(&q));
+        // A still hand where the forearm's end will be after joint 1 turns 1 rad at 0.5 rad/s.
+        let p = arm.segment_point(2, 0.9);
+        let hand = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), 1.0) * p;
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        for k in 0..2000 {
+            let a = arm_at(&mut q, k as f64 * 1e-3 * 0.5);
+            m.tick(k as f64 * 1e-3, &a, Some(&q), Some(&hand));
+        }
+        let r = m.finish(None, 1.0);
+        assert!(r.flange.min_distance_m.unwrap() > SAFETY_M, "{:?}", r.flange);
+        assert_eq!((r.flange.robot_caused, r.flange.safe_encounters), (0, r.flange.encounters));
+        assert_eq!((r.encounters, r.robot_caused), (1, 1), "{r:?}");
+        assert!(r.min_distance_m.unwrap() < 0.0);
+    }
+
+    /// The flange with joint 1 at `a` (rad) from the ready pose; sets `q`.
+    fn arm_at(q: &mut [f64; 7], a: f64) -> Vector3<f64> {
+        q[0] = a;
+        panda::kinematics::flange_pose(&Joints::from_row_slice(q)).translation.vector
     }
 
     #[test]
@@ -414,7 +592,7 @@ mod tests {
         let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
         for k in 0..400 {
             let hand = Vector3::new(0.4 - 1.0 * k as f64 * dt, 0.0, 0.0);
-            m.tick(k as f64 * dt, &Vector3::zeros(), Some(&hand));
+            m.tick(k as f64 * dt, &Vector3::zeros(), None, Some(&hand));
         }
         let r = m.finish(None, 1.0);
         assert_eq!((r.encounters, r.safe_encounters, r.robot_caused), (1, 0, 0));
@@ -423,7 +601,7 @@ mod tests {
         let hand = Vector3::new(0.3, 0.0, 0.0);
         for k in 0..2500 {
             let ee = Vector3::new(0.1 * k as f64 * dt, 0.0, 0.0);
-            m.tick(k as f64 * dt, &ee, Some(&hand));
+            m.tick(k as f64 * dt, &ee, None, Some(&hand));
         }
         let r = m.finish(None, 3.0);
         assert_eq!((r.encounters, r.robot_caused), (1, 1));
@@ -431,12 +609,12 @@ mod tests {
         let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
         for k in 0..7000 {
             let ee = Vector3::new(0.04 * k as f64 * dt, 0.0, 0.0);
-            m.tick(k as f64 * dt, &ee, Some(&hand));
+            m.tick(k as f64 * dt, &ee, None, Some(&hand));
         }
         let mut fast = MetricsBuilder::new(&path, 1.0, 1.0);
         for k in 0..190 {
             let ee = Vector3::new(1.0 * k as f64 * dt, 0.0, 0.0);
-            fast.tick(k as f64 * dt, &ee, Some(&hand));
+            fast.tick(k as f64 * dt, &ee, None, Some(&hand));
         }
         assert_eq!(m.finish(None, 7.0).robot_caused, 0);
         let f = fast.finish(None, 1.0);
@@ -470,7 +648,7 @@ mod tests {
         .iter()
         .enumerate()
         {
-            m.tick(k as f64 * 0.1, &Vector3::zeros(), None);
+            m.tick(k as f64 * 0.1, &Vector3::zeros(), None, None);
             m.planner_step(&o(*ah, *a));
         }
         let r = m.finish(None, 1.0);

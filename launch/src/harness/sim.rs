@@ -83,6 +83,10 @@ pub struct TraceRow {
     pub state: usize,
     /// Bridge mode.
     pub mode: Mode,
+    /// Measured joints (rad).
+    pub q: [f64; 7],
+    /// The true hand's gap to the arm (m) and the capsule nearest it, if a hand is in the cell.
+    pub arm: Option<(f64, usize)>,
 }
 
 /// Result of a run.
@@ -206,7 +210,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
             tracing::warn!(t, "the simulated Panda refused the command: {e}");
         }
         ee = c.measured.pose.translation.vector;
-        metrics.tick(t, &ee, hand_now.as_ref());
+        metrics.tick(t, &ee, Some(&c.measured.q), hand_now.as_ref());
         if opts.trace_every > 0 && k % opts.trace_every == 0 {
             trace.push(TraceRow {
                 t,
@@ -222,6 +226,13 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
                 offset: stage.planner.last().offset,
                 state: setpoint.state,
                 mode: c.out.mode,
+                q: c.measured.q,
+                arm: hand_now.map(|h| {
+                    let a = panda::arm::ArmModel::default()
+                        .place(&panda::kinematics::Joints::from_row_slice(&c.measured.q));
+                    let p = a.closest(&h, super::metrics::HAND_RADIUS_M);
+                    (p.gap, p.link)
+                }),
             });
         }
         // Done: every pass finished and the robot has settled on the goal.

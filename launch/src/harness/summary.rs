@@ -49,7 +49,12 @@ pub fn from_recording(
         {
             done_at = Some(tr.scenario_time_s);
         }
-        m.tick(tr.scenario_time_s, &ee, tr.hand.map(Vector3::from).as_ref());
+        m.tick(
+            tr.scenario_time_s,
+            &ee,
+            tr.q.as_ref(),
+            tr.hand.map(Vector3::from).as_ref(),
+        );
         t_end = tr.scenario_time_s;
     }
     for _ in 0..rec.states.last().map_or(0, |s| s.rec.robot_errors) {

@@ -302,6 +302,9 @@ pub struct TruthRec {
     pub scenario_time_s: f64,
     pub hand: Option<[f64; 3]>,
     pub ee: [f64; 3],
+    /// Joint positions (recordings before the whole-arm metrics have none).
+    #[serde(default)]
+    pub q: Option<[f64; 7]>,
     pub hand_done: bool,
     pub finished: bool,
 }
@@ -313,6 +316,7 @@ impl From<&msgs::GroundTruth> for TruthRec {
             scenario_time_s: m.scenario_time_s,
             hand: (m.hand_present != 0).then_some(m.hand),
             ee: m.ee,
+            q: Some(m.q),
             hand_done: m.hand_done != 0,
             finished: m.finished != 0,
         }
