@@ -109,6 +109,7 @@ fn fill(msg: &mut msgs::Setpoint, p: &Planner) {
 pub fn feedback_from_state(s: &msgs::RobotState) -> RobotFeedback {
     RobotFeedback {
         ee: Vector3::new(s.o_t_ee[12], s.o_t_ee[13], s.o_t_ee[14]),
+        q: s.q,
         mode: wire::mode_from_code(s.mode),
         speed_scale: s.speed_scale,
     }

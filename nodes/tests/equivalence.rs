@@ -78,6 +78,7 @@ fn lockstep(est: &[Option<ObstacleEstimate>]) -> Vec<Out> {
     let (mut robot, mut bridge, cfg) = robot_and_bridge();
     let mut planner = stage(&cfg, &sc.task, &sc.planner).unwrap();
     let mut ee = bridge.measured().pose.translation.vector;
+    let mut q = bridge.measured().q;
     let mut last_obstacle: Option<ObstacleIn> = None;
     let mut out = Vec::new();
     // From tick 1: a zero stamp means "not stamped" on the wire.
@@ -93,7 +94,7 @@ fn lockstep(est: &[Option<ObstacleEstimate>]) -> Vec<Out> {
                         .then_some(e.mean),
                 });
             }
-            let fb = RobotFeedback::from_bridge(bridge.bridge().last(), ee);
+            let fb = RobotFeedback::from_bridge(bridge.bridge().last(), ee, q);
             let o = planner.step(t, Some(&fb), 0.005).unwrap();
             out.push(Out {
                 position: o.position,
@@ -113,6 +114,7 @@ fn lockstep(est: &[Option<ObstacleEstimate>]) -> Vec<Out> {
             .cycle(t, sp.as_ref(), last_obstacle.as_ref(), &mut robot)
             .unwrap();
         ee = c.measured.pose.translation.vector;
+        q = c.measured.q;
     }
     out
 }

@@ -99,6 +99,15 @@ pub struct AvoidanceConfig {
     pub trigger_m: f64,
     /// Inside this separation the command never closes in on the hand (m).
     pub guard_m: f64,
+    /// Deviation 5: the stopping-distance rule also for the whole arm (its capsules at the
+    /// measured joints), so that a hand at the elbow slows the robot as one at the flange does.
+    pub arm: bool,
+    /// Radius of the hand's sphere for the whole-arm rule (m).
+    pub hand_radius_m: f64,
+    /// The arm must be able to stop before the gap between the hand's sphere and its capsules
+    /// falls below this (m): the flange rule's `stop_distance_m` less the hand's and the
+    /// flange capsule's radii, so both rules agree for a hand at the flange.
+    pub arm_stop_gap_m: f64,
     /// An offset returns to the path only once the hand is this far from the command (m).
     pub hold_m: f64,
     /// The commanded point stays inside this box (m): the bridge's workspace.
@@ -136,6 +145,9 @@ impl Default for AvoidanceConfig {
             max_offset_m: 0.25,
             trigger_m: 0.18,
             guard_m: 0.14,
+            arm: true,
+            hand_radius_m: 0.04,
+            arm_stop_gap_m: 0.04,
             hold_m: 0.2,
             workspace_min: [0.30, -0.36, 0.18],
             workspace_max: [0.60, 0.36, 0.50],
@@ -176,6 +188,7 @@ impl AvoidanceConfig {
             ("hold_m", self.hold_m),
             ("obstacle_radius_cap_m", self.obstacle_radius_cap_m),
             ("obstacle_sigma_cap_m", self.obstacle_sigma_cap_m),
+            ("hand_radius_m", self.hand_radius_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(f, format!("must be a finite number > 0, got {v}")));
@@ -188,6 +201,7 @@ impl AvoidanceConfig {
             ("uncertainty_k", self.uncertainty_k),
             ("retreat_share", self.retreat_share),
             ("min_hand_speed_mps", self.min_hand_speed_mps),
+            ("arm_stop_gap_m", self.arm_stop_gap_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(f, format!("must be a finite number >= 0, got {v}")));
@@ -325,7 +339,7 @@ pub fn separation_scale(
 ) -> f64 {
     let a = cfg.brake_decel_mps2;
     let t_stop = cfg.reaction_s + v_path.norm() / a;
-    let limit = |p: &HandPoint| {
+    over_stopping_time(hand, t_stop, |p| {
         let e = p.mean - (x + v_now * p.horizon_s);
         let dist = e.norm();
         // A hand seen poorly may be anywhere in its region (radius inflated by its
@@ -341,15 +355,19 @@ pub fn separation_scale(
         } else {
             1.0
         }
-    };
+    })
+}
+
+/// The smallest of `limit` over the hand points predicted no further ahead than `t_stop`, and
+/// over the prediction interpolated at exactly `t_stop` (so that a rule stays continuous as the
+/// stopping time passes a prediction's horizon); in [0, 1].
+fn over_stopping_time(hand: &[HandPoint], t_stop: f64, limit: impl Fn(&HandPoint) -> f64) -> f64 {
     let mut alpha = 1.0f64;
     let mut prev: Option<&HandPoint> = None;
     for p in hand {
         if p.horizon_s <= t_stop {
             alpha = alpha.min(limit(p));
         } else if let Some(q) = prev.filter(|q| q.horizon_s < t_stop) {
-            // The prediction at exactly the stopping time, interpolated, so that the rule stays
-            // continuous as the stopping time passes a prediction's horizon.
             let w = (t_stop - q.horizon_s) / (p.horizon_s - q.horizon_s);
             alpha = alpha.min(limit(&HandPoint {
                 mean: q.mean.lerp(&p.mean, w),
@@ -361,6 +379,55 @@ pub fn separation_scale(
         prev = Some(p);
     }
     alpha.clamp(0.0, 1.0)
+}
+
+/// The arm as the whole-arm rule sees it: its capsules at the measured joints, and the joint
+/// rates of the flange's current velocity and of its path velocity at `alpha = 1` (the Panda's
+/// Cartesian interface holds the orientation and the elbow, so these are the elbow-held rates).
+#[derive(Debug, Clone, Copy)]
+pub struct ArmMotion {
+    /// The capsules.
+    pub pose: panda::arm::ArmPose,
+    /// Joint rates of the current flange velocity (rad/s).
+    pub dq_now: panda::kinematics::Joints,
+    /// Joint rates of the path velocity at `alpha = 1` (rad/s).
+    pub dq_path: panda::kinematics::Joints,
+}
+
+/// Deviation 5: [`separation_scale`] for the whole arm. For each hand point the arm's closest
+/// point (a capsule's surface, `panda::arm`) and its velocities now and along the path give the
+/// same stopping-distance limit on `alpha`, on the gap between the hand's sphere (radius
+/// `hand_radius_m` plus the point's uncertainty) and the arm, kept above `arm_stop_gap_m`. The
+/// point slows with the flange (`alpha` scales every joint rate), so it brakes at the flange's
+/// deceleration times the ratio of its path speed to the flange's.
+pub fn arm_separation_scale(
+    hand: &[HandPoint],
+    arm: &ArmMotion,
+    v_path: &Vector3<f64>,
+    cfg: &AvoidanceConfig,
+) -> f64 {
+    let a = cfg.brake_decel_mps2;
+    let t_stop = cfg.reaction_s + v_path.norm() / a;
+    let flange_speed = v_path.norm().max(1e-6);
+    over_stopping_time(hand, t_stop, |p| {
+        let c = arm.pose.closest(&p.mean, cfg.hand_radius_m);
+        let v_path_c = arm
+            .pose
+            .point_velocity(c.link, &c.surface_point, &arm.dq_path);
+        let v_now_c = arm.pose.point_velocity(c.link, &c.surface_point, &arm.dq_now);
+        let gap = c.gap - p.radius - v_now_c.dot(&c.normal) * p.horizon_s;
+        let toward = if gap <= 0.0 {
+            v_path_c.norm()
+        } else {
+            v_path_c.dot(&c.normal)
+        };
+        if toward > 1e-9 {
+            let decel = a * (v_path_c.norm() / flange_speed).clamp(0.05, 4.0);
+            stopping_speed(gap - cfg.arm_stop_gap_m, decel, cfg.reaction_s) / toward
+        } else {
+            1.0
+        }
+    })
 }
 
 /// Deviation 3, eq. (5)'s direction: from the hand to the point `x`, but for a point ahead of

@@ -21,7 +21,10 @@ use std::time::Instant;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::PlannerError;
-use crate::avoidance::{Evasion, HandPoint, graded_speed_scale, guard, separation_scale};
+use crate::avoidance::{
+    ArmMotion, Evasion, HandPoint, arm_separation_scale, graded_speed_scale, guard,
+    separation_scale,
+};
 use crate::bspline::{Basis, ORDER};
 use crate::config::{PlannerConfig, StateSource};
 use crate::dynamics::{ControlPointDynamics, MassSpringDamper};
@@ -66,6 +69,9 @@ impl ObstaclePoint {
 pub struct RobotInput {
     /// Measured EE position (m); required by `state_source = "filter"`.
     pub ee_position: Option<Vector3<f64>>,
+    /// Measured joint positions (rad): where the whole arm is (deviation 5; without them only
+    /// the flange is seen).
+    pub joints: Option<[f64; 7]>,
 }
 
 /// The planner's output for one step.
@@ -91,8 +97,11 @@ pub struct Setpoint {
     pub alpha: f64,
     /// Speed scale from the HMM before the blend (eq. 9).
     pub alpha_hat: f64,
-    /// Speed scale of the stopping-distance rule before the blend (§9; 1 without avoidance).
+    /// Speed scale of the stopping-distance rule before the blend (§9; 1 without avoidance),
+    /// the flange's and the whole arm's together.
     pub alpha_sep: f64,
+    /// The whole arm's part of it (deviation 5; 1 without joints or with it off).
+    pub alpha_arm: f64,
     /// Offset of the command from the deformed curve: evasion and guard (§9; m).
     pub offset: Vector3<f64>,
     /// Control-point index of the robot's HMM state.
@@ -134,6 +143,7 @@ pub struct Planner {
     sources: Vec<RepulsionSource>,
     hand: Vec<HandPoint>,
     evasion: Evasion,
+    arm_model: panda::arm::ArmModel,
     ahead: Vec<Prepared>,
     log_emission: Vec<f64>,
     out: Setpoint,
@@ -178,6 +188,7 @@ impl Planner {
             alpha: 1.0,
             alpha_hat: 1.0,
             alpha_sep: 1.0,
+            alpha_arm: 1.0,
             offset: Vector3::zeros(),
             state: 0,
             transitions: vec![1.0; n],
@@ -193,6 +204,7 @@ impl Planner {
             sources: Vec::with_capacity(cap),
             hand: Vec::with_capacity(cap),
             evasion: Evasion::default(),
+            arm_model: panda::arm::ArmModel::default(),
             ahead: Vec::with_capacity(cap),
             log_emission: vec![0.0; n],
             cfg,
@@ -285,6 +297,11 @@ impl Planner {
         {
             return Err(PlannerError::NonFiniteRobot);
         }
+        if let Some(q) = robot.joints
+            && !q.iter().all(|v| v.is_finite())
+        {
+            return Err(PlannerError::NonFiniteRobot);
+        }
         if self.cfg.state_source == StateSource::Filter && robot.ee_position.is_none() {
             return Err(PlannerError::MissingRobotPosition);
         }
@@ -358,8 +375,10 @@ impl Planner {
         let behind = self.transitions(obstacles, u_robot); // eq. (8)
         let k_robot = self.hmm.state();
         let alpha_hat = self.speed_scale(u_robot); // eq. (9)
-        let alpha_sep = self.separation_scale(); // §9, the stopping-distance rule
+        let alpha_arm = self.arm_separation_scale(robot); // §9, deviation 5: the whole arm
+        let alpha_sep = self.separation_scale().min(alpha_arm); // §9, the stopping-distance rule
         self.out.alpha_sep = alpha_sep;
+        self.out.alpha_arm = alpha_arm;
         let alpha_dot = self.blend_alpha(alpha_hat, alpha_sep, alpha_cap, dt); // eq. (10b)
         let phase = self.advance_phase(alpha_dot, dt); // eq. (9)
         self.output(phase, k_robot, alpha_hat, behind, dt); // eq. (1)–(2), deformed curve
@@ -571,6 +590,30 @@ impl Planner {
         let v_path = self.path_velocity();
         let x = self.out.position;
         separation_scale(&self.hand, &x, &self.out.velocity, &v_path, av)
+    }
+
+    /// The stopping-distance rule for the whole arm (deviation 5); 1 without avoidance, with it
+    /// off, without joints, or where the arm is singular (the bridge brakes it there).
+    fn arm_separation_scale(&self, robot: &RobotInput) -> f64 {
+        let av = &self.cfg.avoidance;
+        let Some(q) = robot.joints else {
+            return 1.0;
+        };
+        if !av.enabled || !av.arm || self.hand.is_empty() || self.out.done {
+            return 1.0;
+        }
+        let q = panda::kinematics::Joints::from_row_slice(&q);
+        let (j, _) = panda::kinematics::jacobian(&q);
+        let Some(m) = panda::kinematics::elbow_held_map(&j) else {
+            return 1.0;
+        };
+        let v_path = self.path_velocity();
+        let arm = ArmMotion {
+            pose: self.arm_model.place(&q),
+            dq_now: panda::kinematics::elbow_held_rates(&m, &self.out.velocity),
+            dq_path: panda::kinematics::elbow_held_rates(&m, &v_path),
+        };
+        arm_separation_scale(&self.hand, &arm, &v_path, av)
     }
 
     /// Eq. (10b) and the rate limits: the new `alpha` from `alpha_hat`, the stopping-distance

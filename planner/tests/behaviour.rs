@@ -269,7 +269,18 @@ fn bad_input_is_refused_and_the_last_output_kept() {
     );
     let robot = RobotInput {
         ee_position: Some(Vector3::new(f64::INFINITY, 0.0, 0.0)),
+        joints: None,
     };
+    let mut joints = panda::Q_HOME;
+    joints[3] = f64::NAN;
+    let bad_joints = RobotInput {
+        ee_position: None,
+        joints: Some(joints),
+    };
+    assert_eq!(
+        p.step(&[], &bad_joints, DT).unwrap_err(),
+        PlannerError::NonFiniteRobot
+    );
     assert_eq!(
         p.step(&[], &robot, DT).unwrap_err(),
         PlannerError::NonFiniteRobot
@@ -315,6 +326,7 @@ fn forward_filtering_tracks_a_robot_that_follows_the_setpoint() {
                 &[],
                 &RobotInput {
                     ee_position: Some(measured),
+                    joints: None,
                 },
                 DT,
             )

@@ -62,6 +62,7 @@ fn exercise(cfg: PlannerConfig) {
         &obstacles,
         &RobotInput {
             ee_position: Some(ee),
+            joints: Some(panda::Q_HOME),
         },
         1e-3,
     )
@@ -78,8 +79,10 @@ fn exercise(cfg: PlannerConfig) {
         } else {
             &obstacles
         };
+        // The whole-arm rule too (deviation 5): the ready pose's joints, the arm near the hand.
         let robot = RobotInput {
             ee_position: Some(ee),
+            joints: Some(panda::Q_HOME),
         };
         let sp = p.step(obs, &robot, 1e-3).unwrap();
         ee = sp.position;
@@ -89,6 +92,7 @@ fn exercise(cfg: PlannerConfig) {
                 obs,
                 &RobotInput {
                     ee_position: Some(Vector3::repeat(f64::NAN)),
+                    joints: None,
                 },
                 1e-3,
             );

@@ -132,6 +132,14 @@ pub enum HandMotion {
         #[serde(default = "default_leave")]
         leave_s: f64,
     },
+    /// Timed points in the robot's base frame (`[t, x, y, z]`, s and m, times increasing),
+    /// joined by minimum-jerk motions (each peaking at 1.875 × distance / duration, at most
+    /// 2.5 m/s): a hand placed by the arm's geometry rather than the path's. Present from the
+    /// first point to the last.
+    Waypoints {
+        /// The points.
+        points: Vec<[f64; 4]>,
+    },
     /// Minimum-jerk reaches between random targets in a box.
     RandomReaching {
         /// Seed of the targets and durations.
@@ -584,6 +592,48 @@ impl HandMotion {
                     (t2 + leave_s, a, e),
                 ]
             }
+            HandMotion::Waypoints { ref points } => {
+                if points.len() < 2 {
+                    return Err(HandError::Field {
+                        field: "points",
+                        reason: format!("needs at least 2 points, got {}", points.len()),
+                    });
+                }
+                let mut out: Vec<(f64, Vector3<f64>, Join)> = Vec::with_capacity(points.len());
+                for (i, p) in points.iter().enumerate() {
+                    let x = Vector3::new(p[1], p[2], p[3]);
+                    if !p.iter().all(|v| v.is_finite())
+                        || p[0] < 0.0
+                        || x.iter().any(|v| v.abs() > REPLAY_CELL_M)
+                    {
+                        return Err(HandError::Field {
+                            field: "points",
+                            reason: format!(
+                                "point {i}: [t, x, y, z] must be finite, t >= 0, |x|, |y|, |z| <= {REPLAY_CELL_M} m"
+                            ),
+                        });
+                    }
+                    if let Some(&(t0, x0, _)) = out.last() {
+                        if p[0] <= t0 {
+                            return Err(HandError::Field {
+                                field: "points",
+                                reason: format!("point {i}: times must increase ({} after {t0})", p[0]),
+                            });
+                        }
+                        let peak = MIN_JERK_PEAK * (x - x0).norm() / (p[0] - t0);
+                        if peak > MAX_REACH_MPS {
+                            return Err(HandError::Field {
+                                field: "points",
+                                reason: format!(
+                                    "point {i}: the move would peak at {peak:.2} m/s; a hand reaches at most at {MAX_REACH_MPS} m/s"
+                                ),
+                            });
+                        }
+                    }
+                    out.push((p[0], x, e));
+                }
+                out
+            }
             HandMotion::RandomReaching {
                 seed,
                 box_min,
@@ -810,6 +860,25 @@ mod tests {
             .build(&a, dir)
             .is_err()
         );
+        let way = HandMotion::Waypoints {
+            points: vec![[1.0, 0.9, 0.0, 0.6], [2.0, 0.3, 0.1, 0.6], [3.0, 0.3, 0.1, 0.6]],
+        };
+        let w = way.build(&a, Path::new(".")).unwrap();
+        assert!(w.at(0.5).is_none() && w.at(3.5).is_none());
+        assert_eq!(w.at(2.5).unwrap(), Vector3::new(0.3, 0.1, 0.6));
+        let mid = w.at(1.5).unwrap();
+        assert!((mid - Vector3::new(0.6, 0.05, 0.6)).norm() < 1e-12, "{mid}");
+        for bad in [
+            vec![[1.0, 0.9, 0.0, 0.6]],
+            vec![[1.0, 0.9, 0.0, 0.6], [1.0, 0.3, 0.1, 0.6]],
+            vec![[1.0, 0.9, 0.0, 0.6], [1.1, 0.3, 0.1, 0.6]],
+            vec![[1.0, 0.9, 0.0, 0.6], [2.0, f64::NAN, 0.1, 0.6]],
+        ] {
+            let e = HandMotion::Waypoints { points: bad }
+                .build(&a, Path::new("."))
+                .unwrap_err();
+            assert!(e.to_string().contains("points"), "{e}");
+        }
         let rest = HandMotion::RestOnPath {
             at_s: 0.5,
             height_m: 0.0,

@@ -161,6 +161,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
     let max_ticks = (sc.max_duration_s / dt).round() as usize;
     let mut done_at: Option<f64> = None;
     let mut ee = start.pose.translation.vector;
+    let mut q = start.q;
     let mut setpoint = Output::from(planner.last());
     let rules = StageRules {
         lost_hold_s: opts.lost_hold_s,
@@ -182,7 +183,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
             stage.estimate(&est, t);
             // The bridge's verdict goes back to the planner with the robot state: when the
             // monitor slows or stops the robot, the phase slows with it (it never speeds up).
-            let feedback = RobotFeedback::from_bridge(bridge.bridge().last(), ee);
+            let feedback = RobotFeedback::from_bridge(bridge.bridge().last(), ee, q);
             setpoint = stage.step(t, Some(&feedback), plan_dt)?;
             metrics.planner_step(&setpoint);
             // Done when the planner has finished every pass and the robot is on the goal.
@@ -210,6 +211,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
             tracing::warn!(t, "the simulated Panda refused the command: {e}");
         }
         ee = c.measured.pose.translation.vector;
+        q = c.measured.q;
         metrics.tick(t, &ee, Some(&c.measured.q), hand_now.as_ref());
         if opts.trace_every > 0 && k % opts.trace_every == 0 {
             trace.push(TraceRow {

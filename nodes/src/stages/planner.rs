@@ -26,6 +26,8 @@ use super::controllers::{self, Controller, Output};
 pub struct RobotFeedback {
     /// Measured flange position (m).
     pub ee: Vector3<f64>,
+    /// Measured joint positions (rad).
+    pub q: [f64; 7],
     /// The bridge's mode.
     pub mode: Mode,
     /// The bridge's speed scale (the separation monitor's, 1 without it).
@@ -33,10 +35,12 @@ pub struct RobotFeedback {
 }
 
 impl RobotFeedback {
-    /// The feedback of a bridge cycle whose robot measured its flange at `ee`.
-    pub fn from_bridge(out: &BridgeOutput, ee: Vector3<f64>) -> Self {
+    /// The feedback of a bridge cycle whose robot measured its flange at `ee` and its joints
+    /// at `q`.
+    pub fn from_bridge(out: &BridgeOutput, ee: Vector3<f64>, q: [f64; 7]) -> Self {
         Self {
             ee,
+            q,
             mode: out.mode,
             speed_scale: out.ssm.map_or(1.0, |v| v.speed_scale),
         }
@@ -183,6 +187,7 @@ impl PlannerStage {
             usable.as_ref(),
             &RobotInput {
                 ee_position: robot.map(|r| r.ee),
+                joints: robot.map(|r| r.q),
             },
             dt,
             bridge_cap,
