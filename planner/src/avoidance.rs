@@ -414,7 +414,9 @@ pub fn arm_separation_scale(
         let v_path_c = arm
             .pose
             .point_velocity(c.link, &c.surface_point, &arm.dq_path);
-        let v_now_c = arm.pose.point_velocity(c.link, &c.surface_point, &arm.dq_now);
+        let v_now_c = arm
+            .pose
+            .point_velocity(c.link, &c.surface_point, &arm.dq_now);
         let gap = c.gap - p.radius - v_now_c.dot(&c.normal) * p.horizon_s;
         let toward = if gap <= 0.0 {
             v_path_c.norm()

@@ -265,6 +265,26 @@ impl Bridge {
         self.joints.as_ref()
     }
 
+    /// The separation monitor's verdict for the whole arm at the measured joints (its closest
+    /// point's speed from the commanded velocity through the joint map), or without joints for
+    /// the commanded point ([`SsmConfig::evaluate_robot`]).
+    fn monitor(
+        &self,
+        obstacle: Option<&ObstacleIn>,
+        joints: Option<&[f64; 7]>,
+    ) -> Option<SsmVerdict> {
+        let h = obstacle.and_then(|o| o.hand)?;
+        if !self.cfg.ssm.enabled || !h.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let dq = self.joints.as_ref().map(|m| m.joint_rates(&self.motion.v));
+        Some(
+            self.cfg
+                .ssm
+                .evaluate_robot(&h, joints, dq.as_ref(), &self.motion.p, &self.motion.v),
+        )
+    }
+
     fn accept(&mut self, sp: &SetpointIn) {
         let finite = sp.stamp.is_finite()
             && sp
@@ -313,12 +333,22 @@ impl Bridge {
             .is_none_or(|s| now - s.stamp > self.cfg.setpoint_timeout_s);
         let stale_obs = obstacle
             .is_none_or(|o| !o.stamp.is_finite() || now - o.stamp > self.cfg.obstacle_timeout_s);
-        let ssm = match (self.cfg.ssm.enabled, obstacle.and_then(|o| o.hand)) {
-            (true, Some(h)) if h.iter().all(|v| v.is_finite()) => {
-                Some(self.cfg.ssm.evaluate(&h, &self.motion.p, &self.motion.v))
-            }
-            _ => None,
+        let map = if self.cfg.joint_aware {
+            let prev = self.joints.take();
+            joints
+                .filter(|q| q.iter().all(|v| v.is_finite()))
+                .and_then(|q| {
+                    JointMap::new(q, self.cfg.joint_margin, prev.as_ref(), &self.motion.v, dt)
+                })
+        } else {
+            None
         };
+        let unmapped = self.cfg.joint_aware && map.is_none();
+        if unmapped {
+            self.counters.no_joint_map += 1;
+        }
+        self.joints = map;
+        let ssm = self.monitor(obstacle, joints);
         let mode = if stale_sp {
             Mode::StaleSetpoint
         } else if stale_obs {
@@ -337,21 +367,6 @@ impl Bridge {
                 _ => {}
             }
         }
-        let map = if self.cfg.joint_aware {
-            let prev = self.joints.take();
-            joints
-                .filter(|q| q.iter().all(|v| v.is_finite()))
-                .and_then(|q| {
-                    JointMap::new(q, self.cfg.joint_margin, prev.as_ref(), &self.motion.v, dt)
-                })
-        } else {
-            None
-        };
-        let unmapped = self.cfg.joint_aware && map.is_none();
-        if unmapped {
-            self.counters.no_joint_map += 1;
-        }
-        self.joints = map;
         let target = match (mode, self.setpoint) {
             (Mode::Tracking, Some(s)) if !unmapped => Target::Track(s.position, s.velocity),
             _ => Target::Stop,

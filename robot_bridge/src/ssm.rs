@@ -8,10 +8,17 @@
 //! `v_allowed = sqrt((a T_r)² + 2 a d_free) − a T_r`, `d_free = d − S_h − C − Z_d − Z_r`: the speed
 //! from which the robot, braking at `a` after `T_r`, stops within the free distance.
 //!
+//! The separation is the whole arm's ([`SsmConfig::evaluate_arm`], `docs/design.md` §10): the
+//! gap between the hand's sphere (`hand_radius_m`) and the arm's capsules, and `v_r` the speed of
+//! the arm's closest point towards the hand, as ISO/TS 15066 defines the separation for the
+//! whole robot. [`SsmConfig::evaluate`] is the same rule for a point robot.
+//!
 //! The Panda's stopping time is not published: `stopping_time_s` is an explicit parameter
 //! (default 0.3 s: stopping the task's 0.28 m/s at the bridge's 1 m/s² takes 0.28 s).
 
 use nalgebra::Vector3;
+use panda::arm::ArmPose;
+use panda::kinematics::Joints;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the monitor.
@@ -36,6 +43,8 @@ pub struct SsmConfig {
     pub hand_speed_near: f64,
     /// Hand speed beyond 0.5 m (m/s).
     pub hand_speed_far: f64,
+    /// Radius of the hand's sphere for the whole-arm separation (m).
+    pub hand_radius_m: f64,
 }
 
 impl Default for SsmConfig {
@@ -50,6 +59,7 @@ impl Default for SsmConfig {
             robot_uncertainty_m: 0.005,
             hand_speed_near: 2.0,
             hand_speed_far: 1.6,
+            hand_radius_m: 0.04,
         }
     }
 }
@@ -76,6 +86,7 @@ impl SsmConfig {
             ("ssm.intrusion_m", self.intrusion_m),
             ("ssm.sensor_uncertainty_m", self.sensor_uncertainty_m),
             ("ssm.robot_uncertainty_m", self.robot_uncertainty_m),
+            ("ssm.hand_radius_m", self.hand_radius_m),
         ];
         if let Some((f, _)) = checks.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
             return Err(format!("{f} must be >= 0"));
@@ -92,7 +103,7 @@ impl SsmConfig {
         Ok(())
     }
 
-    /// Evaluate for a hand at `hand` and the robot at `p` moving at `v`.
+    /// Evaluate for a hand at `hand` and a point robot at `p` moving at `v`.
     pub fn evaluate(&self, hand: &Vector3<f64>, p: &Vector3<f64>, v: &Vector3<f64>) -> SsmVerdict {
         let e = hand - p;
         let d = e.norm();
@@ -101,6 +112,70 @@ impl SsmConfig {
         } else {
             v.norm()
         };
+        self.verdict(d, towards)
+    }
+
+    /// Evaluate for a hand at `hand` and the whole arm: the gap between the hand's sphere and
+    /// the arm's capsules, and the speed of the arm's closest point towards the hand (from the
+    /// joint rates `dq`; without them the flange's velocity `v_flange` stands for it).
+    pub fn evaluate_arm(
+        &self,
+        hand: &Vector3<f64>,
+        arm: &ArmPose,
+        dq: Option<&Joints>,
+        v_flange: &Vector3<f64>,
+    ) -> SsmVerdict {
+        let c = arm.closest(hand, self.hand_radius_m);
+        let v = dq.map_or(*v_flange, |dq| {
+            arm.point_velocity(c.link, &c.surface_point, dq)
+        });
+        let towards = if c.gap > 0.0 {
+            v.dot(&c.normal).max(0.0)
+        } else {
+            v.norm()
+        };
+        self.verdict(c.gap.max(0.0), towards)
+    }
+
+    /// Evaluate for a hand at `hand` and the robot: the whole arm at joints `q` (the closest
+    /// point's speed from the joint rates `dq`, or from the flange's velocity `v` through the
+    /// elbow-held rates at `q`), or without joints the flange at `p` moving at `v` with its
+    /// capsule and the hand's sphere taken off the distance.
+    pub fn evaluate_robot(
+        &self,
+        hand: &Vector3<f64>,
+        q: Option<&[f64; 7]>,
+        dq: Option<&Joints>,
+        p: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> SsmVerdict {
+        let model = panda::arm::ArmModel::default();
+        match q.filter(|q| q.iter().all(|x| x.is_finite())) {
+            Some(q) => {
+                let q = Joints::from_row_slice(q);
+                let rates = dq.copied().or_else(|| {
+                    let (j, _) = panda::kinematics::jacobian(&q);
+                    panda::kinematics::elbow_held_map(&j)
+                        .map(|m| panda::kinematics::elbow_held_rates(&m, v))
+                });
+                self.evaluate_arm(hand, &model.place(&q), rates.as_ref(), v)
+            }
+            None => {
+                let e = hand - p;
+                let d = e.norm();
+                let towards = if d > 1e-9 {
+                    v.dot(&(e / d)).max(0.0)
+                } else {
+                    v.norm()
+                };
+                let bodies = self.hand_radius_m + model.capsules[4].radius;
+                self.verdict((d - bodies).max(0.0), towards)
+            }
+        }
+    }
+
+    /// The rule for a separation `d` (m) and the robot's speed towards the hand (m/s, ≥ 0).
+    fn verdict(&self, d: f64, towards: f64) -> SsmVerdict {
         let v_h = if d <= 0.5 {
             self.hand_speed_near
         } else {
@@ -136,6 +211,44 @@ impl SsmConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_whole_arm_is_seen_where_the_flange_is_far() {
+        let c = SsmConfig::default();
+        let q = Joints::from_row_slice(&panda::Q_HOME);
+        let arm = panda::arm::ArmModel::default().place(&q);
+        let flange = arm.segments[4].1;
+        // A hand 0.25 m beside the elbow, 0.5 m or more from the flange.
+        let hand = arm.segments[2].0 + Vector3::new(0.0, 0.25, 0.0);
+        assert!((hand - flange).norm() > 0.5);
+        // Joint 1 turning the arm's nearest point towards the hand.
+        let mut dq = Joints::zeros();
+        dq[0] = 0.5;
+        let near = arm.closest(&hand, c.hand_radius_m);
+        if arm
+            .point_velocity(near.link, &near.surface_point, &dq)
+            .dot(&near.normal)
+            < 0.0
+        {
+            dq = -dq;
+        }
+        let v_flange = arm.point_velocity(4, &flange, &dq);
+        let point = c.evaluate(&hand, &flange, &v_flange);
+        let whole = c.evaluate_arm(&hand, &arm, Some(&dq), &v_flange);
+        assert!(
+            (whole.separation - (0.25 - 0.08 - 0.04)).abs() < 1e-9,
+            "{whole:?}"
+        );
+        assert!(point.separation > 0.5, "{point:?}");
+        assert!(whole.protective_stop);
+        assert!(whole.protective_separation > point.protective_separation);
+        // Turning away: the closest point recedes, no approach speed in S_p.
+        let away = c.evaluate_arm(&hand, &arm, Some(&(-dq)), &(-v_flange));
+        assert!(
+            away.protective_separation < whole.protective_separation,
+            "{away:?} {whole:?}"
+        );
+    }
 
     #[test]
     fn far_hand_is_free_near_hand_stops() {

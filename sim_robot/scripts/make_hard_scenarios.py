@@ -127,7 +127,7 @@ def scenarios():
     yield "18_reach_low_backward", reach(
         "reach-low-backward",
         "A fast reach from below and ahead onto the path (backward pass).",
-        18, 0.75, [-0.1, 0.4, -0.1], [0.0, 0.0, 0.0], at_time(0.75, 3) - 0.45, 0.4, 0.8)
+        18, 0.75, [-0.1, 0.4, -0.05], [0.0, 0.0, 0.0], at_time(0.75, 3) - 0.45, 0.4, 0.8)
     # Darts onto a still robot: the passes start and end at rest.
     yield "19_dart_still_end", reach(
         "dart-still-end",
@@ -162,7 +162,7 @@ def scenarios():
     yield "26_rest_7cm_below", reach(
         "rest-7cm-below",
         "The hand rests 7 cm below the path for 4 s.",
-        26, 0.45, [0.0, 0.45, -0.1], [0.0, 0.0, -0.07], 9.0, 1.0, 4.0, tremor=0.005)
+        26, 0.45, [0.0, 0.45, -0.05], [0.0, 0.0, -0.07], 9.0, 1.0, 4.0, tremor=0.005)
     yield "27_rest_9cm_front_side", reach(
         "rest-9cm-front-side",
         "The hand comes down from above to rest 9 cm beside the path on the robot's side, slightly above it, for 5 s.",

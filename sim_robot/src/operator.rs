@@ -29,7 +29,11 @@ impl Anchor {
         let n = Vector3::z().cross(&self.tangent);
         if n.norm() > 1e-9 {
             let n = n.normalize();
-            if n.x * self.point.x + n.y * self.point.y < 0.0 { -n } else { n }
+            if n.x * self.point.x + n.y * self.point.y < 0.0 {
+                -n
+            } else {
+                n
+            }
         } else {
             Vector3::x()
         }
@@ -42,7 +46,7 @@ impl Anchor {
 pub enum HandMotion {
     /// No hand (an empty table, so that a stray key is refused like anywhere else).
     Absent {},
-    /// Sweeps across the path above the anchor at constant speed.
+    /// Sweeps across the path above the anchor at constant speed, from the operator's side.
     PassAbove {
         /// Path parameter of the anchor.
         at_s: f64,
@@ -447,11 +451,12 @@ impl HandMotion {
                 non_negative("start_s", start_s)?;
                 positive("span_m", span_m)?;
                 let c = anchor.point + up * height_m;
+                // From the operator's side over the path and on.
                 vec![
-                    (start_s, c - side * (span_m / 2.0), Join::Linear),
+                    (start_s, c + side * (span_m / 2.0), Join::Linear),
                     (
                         start_s + span_m / speed_mps,
-                        c + side * (span_m / 2.0),
+                        c - side * (span_m / 2.0),
                         Join::Linear,
                     ),
                 ]
@@ -617,7 +622,10 @@ impl HandMotion {
                         if p[0] <= t0 {
                             return Err(HandError::Field {
                                 field: "points",
-                                reason: format!("point {i}: times must increase ({} after {t0})", p[0]),
+                                reason: format!(
+                                    "point {i}: times must increase ({} after {t0})",
+                                    p[0]
+                                ),
                             });
                         }
                         let peak = MIN_JERK_PEAK * (x - x0).norm() / (p[0] - t0);
@@ -861,7 +869,11 @@ mod tests {
             .is_err()
         );
         let way = HandMotion::Waypoints {
-            points: vec![[1.0, 0.9, 0.0, 0.6], [2.0, 0.3, 0.1, 0.6], [3.0, 0.3, 0.1, 0.6]],
+            points: vec![
+                [1.0, 0.9, 0.0, 0.6],
+                [2.0, 0.3, 0.1, 0.6],
+                [3.0, 0.3, 0.1, 0.6],
+            ],
         };
         let w = way.build(&a, Path::new(".")).unwrap();
         assert!(w.at(0.5).is_none() && w.at(3.5).is_none());

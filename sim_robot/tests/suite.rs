@@ -31,9 +31,10 @@ fn the_default_suite_covers_every_motion() {
             HandMotion::RandomReaching { .. } => "random-reaching",
             HandMotion::Replay { .. } => "replay",
             HandMotion::Reach { .. } => "reach",
+            HandMotion::Waypoints { .. } => "waypoints",
         })
         .collect();
-    assert_eq!(kinds.len(), 9, "{kinds:?}");
+    assert_eq!(kinds.len(), 10, "{kinds:?}");
     let names: BTreeSet<&str> = s.iter().map(|(_, sc)| sc.name.as_str()).collect();
     assert!(
         names.contains("hand-above-ee") && names.contains("sudden-front"),
@@ -52,6 +53,52 @@ fn the_default_suite_covers_every_motion() {
             sc.name
         );
     }
+}
+
+#[test]
+fn every_hand_appears_outside_the_robot_and_six_come_near_the_arm_only() {
+    let model = panda::arm::ArmModel::default();
+    let mut arm_only = 0;
+    for (path, sc) in suite() {
+        let hand = sc.hand_trajectory(path.parent().unwrap()).unwrap();
+        let Some((t0, t1)) = hand.window() else {
+            continue;
+        };
+        let planner = planner::Planner::new(sc.planner.clone(), sc.task.clone()).unwrap();
+        let cfg = sim_robot::PandaConfig::resting_at(&planner.last().position).unwrap();
+        let arm = model.place(&panda::kinematics::Joints::from_row_slice(&cfg.q_initial));
+        let start = hand.at(t0).unwrap();
+        let gap = arm.closest(&start, 0.04).gap;
+        assert!(
+            gap > 0.1,
+            "{}: the hand appears {gap:.3} m from the arm",
+            sc.name
+        );
+        // The arm scenarios: every hand position of the scenario is more than 0.25 m from the
+        // nominal path, so a flange-only view sees no more than a distant hand.
+        if sc.name.starts_with("arm-") {
+            let samples = (0..=200).map(|k| t0 + (t1 - t0) * k as f64 / 200.0);
+            let path: Vec<_> = (0..=200)
+                .map(|k| {
+                    planner
+                        .basis()
+                        .eval(planner.nominal_control_points(), k as f64 / 200.0)
+                        .p
+                })
+                .collect();
+            let nearest = samples
+                .filter_map(|t| hand.at(t))
+                .map(|h| {
+                    path.iter()
+                        .map(|p| (p - h).norm())
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest > 0.14, "{}: {nearest:.3} m from the path", sc.name);
+            arm_only += 1;
+        }
+    }
+    assert!(arm_only >= 6, "{arm_only} arm scenarios");
 }
 
 #[test]

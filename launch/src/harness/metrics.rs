@@ -434,13 +434,16 @@ impl MetricsBuilder {
                 let c = a.closest(h, HAND_RADIUS_M);
                 // The same material point of the same capsule one tick earlier.
                 let approach = prev_arm.filter(|(t0, _)| t > *t0).map(|(t0, p)| {
-                    let v = (a.segment_point(c.link, c.s) - p.segment_point(c.link, c.s)) / (t - t0);
+                    let v =
+                        (a.segment_point(c.link, c.s) - p.segment_point(c.link, c.s)) / (t - t0);
                     v.dot(&c.normal)
                 });
                 self.arm.observe(c.gap, approach);
             }
             // Without joints the flange stands for the arm (its capsule and the hand's sphere).
-            None => self.arm.observe(d - HAND_RADIUS_M - FLANGE_CAPSULE_M, approach),
+            None => self
+                .arm
+                .observe(d - HAND_RADIUS_M - FLANGE_CAPSULE_M, approach),
         }
     }
 
@@ -572,8 +575,15 @@ mod tests {
             m.tick(k as f64 * 1e-3, &a, Some(&q), Some(&hand));
         }
         let r = m.finish(None, 1.0);
-        assert!(r.flange.min_distance_m.unwrap() > SAFETY_M, "{:?}", r.flange);
-        assert_eq!((r.flange.robot_caused, r.flange.safe_encounters), (0, r.flange.encounters));
+        assert!(
+            r.flange.min_distance_m.unwrap() > SAFETY_M,
+            "{:?}",
+            r.flange
+        );
+        assert_eq!(
+            (r.flange.robot_caused, r.flange.safe_encounters),
+            (0, r.flange.encounters)
+        );
         assert_eq!((r.encounters, r.robot_caused), (1, 1), "{r:?}");
         assert!(r.min_distance_m.unwrap() < 0.0);
     }
@@ -581,7 +591,9 @@ mod tests {
     /// The flange with joint 1 at `a` (rad) from the ready pose; sets `q`.
     fn arm_at(q: &mut [f64; 7], a: f64) -> Vector3<f64> {
         q[0] = a;
-        panda::kinematics::flange_pose(&Joints::from_row_slice(q)).translation.vector
+        panda::kinematics::flange_pose(&Joints::from_row_slice(q))
+            .translation
+            .vector
     }
 
     #[test]

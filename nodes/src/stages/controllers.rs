@@ -147,13 +147,20 @@ pub fn step(
         }
         Controller::None => Output::from(planner.step_capped(&[], robot, dt, bridge_cap)?),
         Controller::SsmStop => {
+            // The monitor's rule on the whole arm at the measured joints (the flange without).
             let cap = hand.map_or(1.0, |h| {
-                let v = SsmConfig {
+                SsmConfig {
                     enabled: true,
                     ..SsmConfig::default()
                 }
-                .evaluate(&h.mean, &ee, &planner.last().velocity);
-                v.speed_scale
+                .evaluate_robot(
+                    &h.mean,
+                    robot.joints.as_ref(),
+                    None,
+                    &ee,
+                    &planner.last().velocity,
+                )
+                .speed_scale
             });
             let mut o = Output::from(planner.step_capped(&[], robot, dt, cap.min(bridge_cap))?);
             o.alpha_hat = cap;
