@@ -285,6 +285,39 @@ impl Bridge {
         )
     }
 
+    /// The guard's direction: with a hand inside `guard_m` of the flange (or, where the joints
+    /// are known, inside the same distance of the whole arm: a gap of `guard_m` less the hand's
+    /// and the flange capsule's radii), the unit direction of flange velocity that would move
+    /// the arm's nearest point towards it. The command's component along it is braked away.
+    fn no_approach(
+        &self,
+        obstacle: Option<&ObstacleIn>,
+        joints: Option<&[f64; 7]>,
+    ) -> Option<Vector3<f64>> {
+        let h = obstacle
+            .and_then(|o| o.hand)
+            .filter(|h| h.iter().all(|v| v.is_finite()))?;
+        let q = joints.filter(|q| q.iter().all(|v| v.is_finite()));
+        if let (Some(q), Some(map)) = (q, self.joints.as_ref()) {
+            let model = panda::arm::ArmModel::default();
+            let arm = model.place(&panda::kinematics::Joints::from_row_slice(q));
+            let c = arm.closest(&h, self.cfg.ssm.hand_radius_m);
+            let threshold = self.cfg.guard_m - self.cfg.ssm.hand_radius_m - arm.radius[4];
+            if c.gap >= threshold {
+                return None;
+            }
+            // n · v_closest is linear in the flange velocity: its gradient, axis by axis.
+            let g = Vector3::from_fn(|k, _| {
+                let rates = map.joint_rates(&Vector3::ith(k, 1.0));
+                arm.point_velocity(c.link, &c.surface_point, &rates)
+                    .dot(&c.normal)
+            });
+            return (g.norm() > 1e-9).then(|| g.normalize());
+        }
+        let e = h - self.motion.p;
+        (e.norm() > 1e-9 && e.norm() < self.cfg.guard_m).then(|| e.normalize())
+    }
+
     fn accept(&mut self, sp: &SetpointIn) {
         let finite = sp.stamp.is_finite()
             && sp
@@ -372,12 +405,7 @@ impl Bridge {
             _ => Target::Stop,
         };
         let scale = ssm.map_or(1.0, |v| v.speed_scale);
-        let no_approach = obstacle
-            .and_then(|o| o.hand)
-            .filter(|h| h.iter().all(|v| v.is_finite()))
-            .map(|h| h - self.motion.p)
-            .filter(|e| e.norm() > 1e-9 && e.norm() < self.cfg.guard_m)
-            .map(|e| e.normalize());
+        let no_approach = self.no_approach(obstacle, joints);
         if no_approach.is_some() {
             self.counters.guarded += 1;
         }
