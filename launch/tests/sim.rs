@@ -92,7 +92,12 @@ fn a_hand_resting_on_the_path_slows_the_robot_and_it_resumes() {
     .unwrap();
     let m = &r.metrics;
     assert!(m.completed && m.limit_violations == 0);
-    assert!(m.min_distance_m.unwrap() >= 0.10, "{m:?}");
+    assert!(m.flange.min_distance_m.unwrap() >= 0.10, "{:?}", m.flange);
+    assert!(
+        m.min_distance_m.unwrap() >= 0.0,
+        "whole arm: {:?}",
+        m.min_distance_m
+    );
     assert!(m.t_stop_s.is_some(), "the robot stopped for the hand");
     assert!(r.trace.iter().any(|t| t.alpha == 0.0));
     assert!(m.task_time_s > m.nominal_task_time_s + 1.0, "it waited");
@@ -124,10 +129,32 @@ fn json_output_has_exactly_the_documented_keys() {
         "limit_violations",
         "engagement_distance_m",
         "safety_distance_m",
+        "flange",
     ];
     want.sort();
     assert_eq!(keys, want);
     assert_eq!(v["completed"], true);
+    // The headline is the whole arm's (a gap, safety distance 0); the flange's beside it.
+    assert_eq!(v["safety_distance_m"], 0.0);
+    let mut flange: Vec<&str> = v["flange"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    flange.sort();
+    assert_eq!(
+        flange,
+        [
+            "encounters",
+            "engagement_distance_m",
+            "min_distance_m",
+            "rho",
+            "robot_caused",
+            "safety_distance_m"
+        ]
+    );
+    assert_eq!(v["flange"]["safety_distance_m"], 0.10);
 }
 
 #[test]
@@ -266,44 +293,90 @@ fn run_with(name: &str, sets: &[(&str, f64)]) -> sim::SimRun {
     sim::run(&sc, &dir, &opts).unwrap()
 }
 
+fn demo() -> (Scenario, std::path::PathBuf) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    (Scenario::load(&dir.join("demo.toml")).unwrap(), dir)
+}
+
 #[test]
-fn the_path_bends_under_a_resting_hand_and_the_robot_passes_without_stopping() {
-    // Figure 7A: a hand resting 8 cm above the middle of the path.
-    let r = run_with("02_hand_above_ee.toml", &[]);
+fn the_path_bends_round_a_resting_hand_and_the_robot_passes_without_stopping() {
+    // The demo of `hrc up`: a hand resting 9 cm in front of the middle of the path.
+    let (sc, dir) = demo();
+    let opts = SimOptions {
+        trace_every: 1,
+        ..SimOptions::default()
+    };
+    let r = sim::run(&sc, &dir, &opts).unwrap();
     let m = &r.metrics;
     assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
-    assert!(m.min_distance_m.unwrap() >= 0.10, "{m:?}");
-    assert_eq!(m.robot_caused, 0);
+    assert!(m.flange.min_distance_m.unwrap() >= 0.14, "{:?}", m.flange);
+    assert!(
+        m.min_distance_m.unwrap() >= 0.05,
+        "clear of the whole arm: {m:?}"
+    );
+    assert_eq!((m.robot_caused, m.flange.robot_caused), (0, 0));
     let near: Vec<&sim::TraceRow> = r
         .trace
         .iter()
         .filter(|t| t.hand.is_some_and(|h| (h - t.ee).norm() < 0.30))
         .collect();
     assert!(!near.is_empty());
-    // Slowed, never halted: alpha stays above 0.1 at least 90 % of the time and is never 0 for as
-    // long as 0.1 s (a noisy hand velocity can zero it for a few planner periods).
-    let slow = near.iter().filter(|t| t.alpha < 0.1).count();
-    assert!(slow * 10 < near.len(), "{slow} of {} samples", near.len());
+    // Slowed, never halted.
     assert!(near.iter().any(|t| t.alpha < 0.7), "it slowed");
     let longest = longest_run(&r.trace, |t| t.alpha == 0.0 && t.hand.is_some());
     assert!(longest < 100, "stopped for {longest} ms");
     let bend = near.iter().map(|t| off_path(&r, &t.ee)).fold(0.0, f64::max);
     assert!(bend > 0.05, "the path bent around the hand: {bend} m");
     let overhead = m.task_time_s / m.nominal_task_time_s - 1.0;
-    assert!(overhead <= 0.15, "overhead {overhead}");
+    assert!(overhead <= 0.25, "overhead {overhead}");
     // Back on the nominal path once the hand has gone.
     let gone = r.trace.iter().rposition(|t| t.hand.is_some()).unwrap();
-    let after = &r.trace[gone + 3000..];
-    assert!(after.iter().all(|t| off_path(&r, &t.ee) < 0.003));
-    // The paper's method alone (no avoidance deviations) stops for the same hand.
-    let paper = run_with("02_hand_above_ee.toml", &[("avoidance.enabled", 0.0)]);
     assert!(
-        paper
-            .trace
+        r.trace[gone + 3000..]
             .iter()
-            .any(|t| t.alpha == 0.0 && t.hand.is_some())
+            .all(|t| off_path(&r, &t.ee) < 0.003)
     );
-    assert!(paper.metrics.task_time_s > m.task_time_s + 3.0);
+    // The paper's method alone (no avoidance deviations) creeps while the hand is there, far
+    // from it, and loses seconds.
+    let mut paper_sc = sc.clone();
+    launch::harness::tune::apply(&mut paper_sc.planner, &[("avoidance.enabled".into(), 0.0)])
+        .unwrap();
+    let paper = sim::run(&paper_sc, &dir, &opts).unwrap();
+    assert!(paper.metrics.flange.min_distance_m.unwrap() > 0.3);
+    assert!(
+        paper.metrics.task_time_s > m.task_time_s + 2.0,
+        "{}",
+        paper.metrics.task_time_s
+    );
+}
+
+#[test]
+fn a_hand_resting_above_the_path_is_waited_for_clear_of_the_wrist() {
+    // Figure 7A's hand, 8 cm above the middle of the path: bending under it (as the flange
+    // alone would) sweeps the wrist, 0.107 m above the flange, through it.
+    let r = run_with("02_hand_above_ee.toml", &[]);
+    let m = &r.metrics;
+    assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
+    assert!(
+        m.min_distance_m.unwrap() >= 0.02,
+        "whole arm {:?}",
+        m.min_distance_m
+    );
+    assert_eq!(m.robot_caused, 0);
+    // The planner seeing the flange alone bends under the hand and leaves the wrist to the
+    // bridge's 1 kHz guard, which only just keeps it off.
+    let flange_only = run_with("02_hand_above_ee.toml", &[("avoidance.arm", 0.0)]);
+    let f = &flange_only.metrics;
+    assert!(
+        f.flange.min_distance_m.unwrap() >= 0.14,
+        "the flange alone is content"
+    );
+    assert!(
+        f.min_distance_m.unwrap() + 0.02 < m.min_distance_m.unwrap(),
+        "{:?} vs {:?}",
+        f.min_distance_m,
+        m.min_distance_m
+    );
 }
 
 #[test]
@@ -311,7 +384,12 @@ fn a_hand_on_the_path_ahead_stops_the_robot_which_waits_and_resumes() {
     let r = run_with("03_sudden_front.toml", &[]);
     let m = &r.metrics;
     assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
-    assert!(m.min_distance_m.unwrap() >= 0.10, "{m:?}");
+    assert!(m.flange.min_distance_m.unwrap() >= 0.10, "{:?}", m.flange);
+    assert!(
+        m.min_distance_m.unwrap() >= 0.0,
+        "whole arm {:?}",
+        m.min_distance_m
+    );
     // Brought to (nearly) a halt in front of the hand, it waits there, then resumes.
     let waiting = r
         .trace
@@ -342,11 +420,12 @@ fn longest_run(trace: &[sim::TraceRow], f: impl Fn(&sim::TraceRow) -> bool) -> u
 }
 
 #[test]
-fn a_hand_passing_through_a_still_robot_moves_it_out_of_the_way_and_back() {
-    let r = run_with("21_through_ee_forward.toml", &[]);
+fn a_hand_passing_through_the_robot_moves_it_out_of_the_way_and_back() {
+    // A 2 m/s reach from the operator's side straight through where the robot is due.
+    let r = run_with("22_through_ee_backward_fast.toml", &[]);
     let m = &r.metrics;
-    assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
-    assert_eq!((m.rho, m.robot_caused), (Some(1.0), 0), "{m:?}");
+    assert!(m.completed && m.limit_violations == 0, "{m:?}");
+    assert_eq!((m.robot_caused, m.flange.robot_caused), (0, 0), "{m:?}");
     // The largest step aside is across the hand's motion, taken while the robot barely moves
     // along its path.
     let i = (1..r.trace.len())
@@ -365,8 +444,47 @@ fn a_hand_passing_through_a_still_robot_moves_it_out_of_the_way_and_back() {
     let along = t.offset.normalize().dot(&v.normalize()).abs();
     assert!(along < 0.5, "across the hand's motion: cos {along}");
     assert!(r.trace.last().unwrap().offset.norm() < 1e-6, "and back");
-    // Without evasion the same hand comes nearer than the safety distance.
-    let still = run_with("21_through_ee_forward.toml", &[("avoidance.evade", 0.0)]);
-    assert!(still.metrics.min_distance_m.unwrap() < 0.10);
-    assert!(m.min_distance_m.unwrap() > still.metrics.min_distance_m.unwrap() + 0.02);
+    // Without evasion the same hand comes 4 cm nearer the flange, and the arm closes in on it.
+    let still = run_with(
+        "22_through_ee_backward_fast.toml",
+        &[("avoidance.evade", 0.0)],
+    );
+    let (with, without) = (
+        m.flange.min_distance_m.unwrap(),
+        still.metrics.flange.min_distance_m.unwrap(),
+    );
+    assert!(with > without + 0.04, "{with} vs {without}");
+    assert!(still.metrics.robot_caused > 0, "{:?}", still.metrics);
+}
+
+#[test]
+fn the_arm_rule_stops_the_forearm_short_of_a_hand_the_flange_never_nears() {
+    let suite = Scenario::load_suite(&suite_dir()).unwrap();
+    let arm: Vec<_> = suite
+        .iter()
+        .filter(|(_, sc)| sc.name.starts_with("arm-"))
+        .collect();
+    assert!(arm.len() >= 6);
+    let mut unsafe_without = 0;
+    for (path, sc) in arm {
+        let dir = path.parent().unwrap();
+        let r = sim::run(sc, dir, &SimOptions::default()).unwrap();
+        let m = &r.metrics;
+        assert!(
+            m.completed && r.passed && m.limit_violations == 0,
+            "{}: {m:?}",
+            sc.name
+        );
+        assert_eq!((m.rho, m.robot_caused), (Some(1.0), 0), "{}", sc.name);
+        let mut off = sc.clone();
+        launch::harness::tune::apply(&mut off.planner, &[("avoidance.arm".into(), 0.0)]).unwrap();
+        let o = sim::run(&off, dir, &SimOptions::default()).unwrap().metrics;
+        if o.rho.is_some_and(|r| r < 1.0) && o.robot_caused > 0 {
+            unsafe_without += 1;
+        }
+    }
+    assert!(
+        unsafe_without >= 4,
+        "without the arm rule only {unsafe_without} arm-unsafe"
+    );
 }

@@ -7,7 +7,8 @@
 //! 3D scene in the `foxglove` crate's protobuf schemas: `/viz/ee` (`foxglove.PoseInFrame`) and
 //! `/viz/scene` (`foxglove.SceneUpdate`: nominal and deformed path as line strips, control
 //! points as spheres, the obstacle ellipsoid with axes from the covariance's eigenvectors and
-//! size 2·2·sqrt(λ), the true hand). `log_time` is when the recorder took the sample and
+//! size 2·2·sqrt(λ), the true hand, and the arm's capsules (`panda::arm`) at the measured joints
+//! as cylinders with spheres at their ends). `log_time` is when the recorder took the sample and
 //! `publish_time` the publisher's own stamp, both on the pipeline's monotonic clock.
 //!
 //! Sequence numbers are checked per topic: a jump is a gap (a lost sample), a step back is a
@@ -168,13 +169,14 @@ impl SceneModel {
         })
     }
 
-    /// The scene for the newest setpoint, estimate and ground truth.
+    /// The scene for the newest setpoint, estimate, ground truth and measured joints.
     pub fn scene(
         &self,
         t_ns: u64,
         sp: Option<&msgs::Setpoint>,
         est: Option<&msgs::ObstacleEstimate>,
         hand: Option<[f64; 3]>,
+        q: Option<&[f64; 7]>,
     ) -> fg::SceneUpdate {
         let ts = stamp(t_ns);
         let entity = |id: &str| fg::SceneEntity {
@@ -259,10 +261,62 @@ impl SceneModel {
             ));
             entities.push(e);
         }
+        if let Some(q) = q.filter(|q| q.iter().all(|v| v.is_finite())) {
+            let mut arm = entity("arm");
+            let placed = panda::arm::ArmModel::default()
+                .place(&panda::kinematics::Joints::from_row_slice(q));
+            for (k, (a, b)) in placed.segments.iter().enumerate() {
+                capsule(
+                    &mut arm,
+                    a,
+                    b,
+                    placed.radius[k],
+                    color(0.85, 0.85, 0.9, 0.5),
+                );
+            }
+            entities.push(arm);
+        }
         fg::SceneUpdate {
             deletions,
             entities,
         }
+    }
+}
+
+/// A capsule from `a` to `b` of radius `r`: a cylinder along the segment and a sphere at
+/// each end.
+fn capsule(
+    e: &mut fg::SceneEntity,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    r: f64,
+    c: Option<fg::Color>,
+) {
+    let d = b - a;
+    let len = d.norm();
+    if len > 1e-9 {
+        let q = UnitQuaternion::rotation_between(&Vector3::z(), &d).unwrap_or_else(|| {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        });
+        e.cylinders.push(fg::CylinderPrimitive {
+            pose: pose(&(a + d * 0.5), &q),
+            size: Some(fg::Vector3 {
+                x: 2.0 * r,
+                y: 2.0 * r,
+                z: len,
+            }),
+            bottom_scale: 1.0,
+            top_scale: 1.0,
+            color: c.clone(),
+        });
+    }
+    for p in [a, b] {
+        e.spheres.push(sphere(
+            p,
+            &UnitQuaternion::identity(),
+            Vector3::repeat(2.0 * r),
+            c.clone(),
+        ));
     }
 }
 
@@ -388,6 +442,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
     let mut last_sp: Option<msgs::Setpoint> = None;
     let mut last_est: Option<msgs::ObstacleEstimate> = None;
     let mut last_hand: Option<[f64; 3]> = None;
+    let mut last_q: Option<[f64; 7]> = None;
     let mut last_scene = 0u64;
     let mut n_state = 0u64;
     let start = now_ns();
@@ -468,6 +523,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
             |m| StateRec::from(m),
             Stage::BridgeOut,
             |m, l, p, d| {
+                last_q = Some(m.q);
                 send(5, l, p, d);
                 n_state += 1;
                 if n_state.is_multiple_of(10) {
@@ -498,7 +554,13 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
             && now - last_scene >= scene_ns
         {
             last_scene = now;
-            let msg = sc.scene(now, last_sp.as_ref(), last_est.as_ref(), last_hand);
+            let msg = sc.scene(
+                now,
+                last_sp.as_ref(),
+                last_est.as_ref(),
+                last_hand,
+                last_q.as_ref(),
+            );
             let mut buf = Vec::with_capacity(16 * 1024);
             if msg.encode(&mut buf).is_ok() {
                 send(N_TOPICS + 1, now, now, buf);
@@ -577,6 +639,33 @@ mod tests {
             s.see(q);
         }
         assert_eq!((s.count, s.gaps, s.restarts), (8, 1, 1));
+    }
+
+    #[test]
+    fn the_arm_is_drawn_as_its_capsules() {
+        let (sc, _) = nodes::load_scenario(None).unwrap();
+        let model = SceneModel::new(&sc).unwrap();
+        let none = model.scene(1, None, None, None, None);
+        assert!(none.entities.iter().all(|e| e.id != "arm"));
+        let q = panda::Q_HOME;
+        let up = model.scene(1, None, None, None, Some(&q));
+        let arm = up.entities.iter().find(|e| e.id == "arm").unwrap();
+        let placed =
+            panda::arm::ArmModel::default().place(&panda::kinematics::Joints::from_row_slice(&q));
+        // Five capsules with length (the tool has none by default), a sphere at every end.
+        assert_eq!((arm.cylinders.len(), arm.spheres.len()), (5, 12));
+        for (c, (a, b)) in arm.cylinders.iter().zip(&placed.segments) {
+            let size = c.size.as_ref().unwrap();
+            assert!((size.z - (b - a).norm()).abs() < 1e-12);
+            let o = c.pose.as_ref().unwrap().orientation.as_ref().unwrap();
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(o.w, o.x, o.y, o.z));
+            // The cylinder's axis (its z) lies along the segment.
+            assert!(((q * Vector3::z()) - (b - a).normalize()).norm() < 1e-9);
+        }
+        assert!(
+            (arm.spheres[0].size.as_ref().unwrap().x - 0.2).abs() < 1e-12,
+            "base r 0.10"
+        );
     }
 
     #[test]
