@@ -438,16 +438,48 @@ fn a_restarted_bridge_takes_over_the_running_robot() {
 }
 
 #[test]
-fn a_killed_recorder_is_restarted_and_its_file_recovered() {
+fn a_killed_recorder_is_restarted_and_its_file_recovered_and_the_arm_agrees_with_hrc_sim() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = tmp("kill_recorder");
-    let child = start_up(&out, "kr", 20.0);
+    // The arm demo: a hand beside the forearm (the recorder's death does not touch the robot,
+    // so this launch also checks the whole-arm figures against the lockstep simulation).
+    let child = start_launch(
+        Some(&root().join("launch/launch/arm.toml")),
+        &out,
+        "kr",
+        20.0,
+    );
     let pid = pid_of(&out, "recorder");
     std::thread::sleep(Duration::from_secs(3));
     kill9(pid);
     let s = finish(child);
     assert_eq!(s["restarts"]["recorder"], 1, "{s:#}");
     assert_eq!(s["metrics"]["completed"], true, "{s:#}");
+    let m = &s["metrics"];
+    let o = hrc()
+        .args(["sim", "--json", "--scenario"])
+        .arg(root().join("launch/scenarios/arm_demo.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let sim: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+    assert!(
+        (f(m, "min_distance_m") - f(&sim, "min_distance_m")).abs() < 0.02,
+        "whole-arm min gap: up {} vs sim {}",
+        m["min_distance_m"],
+        sim["min_distance_m"]
+    );
+    assert_eq!(
+        (m["encounters"].clone(), m["rho"].clone()),
+        (sim["encounters"].clone(), sim["rho"].clone())
+    );
+    assert_eq!(m["robot_caused"], 0, "{s:#}");
+    assert!(f(m, "min_distance_m") > 0.0, "clear of the forearm: {s:#}");
+    assert!(
+        f(&m["flange"], "min_distance_m") > 0.3,
+        "the flange never near: {s:#}"
+    );
     assert!(out.join("summary.json").exists());
     assert!(
         !out.join("run.mcap.part").exists(),
@@ -630,7 +662,14 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
     for p in ["sim_robot", "perception", "planner", "robot_bridge"] {
         assert_eq!(s["restarts"][p], 0, "{s:#}");
     }
-    assert!(m["min_distance_m"].as_f64().unwrap() >= 0.10, "{s:#}");
+    assert!(
+        m["flange"]["min_distance_m"].as_f64().unwrap() >= 0.10,
+        "{s:#}"
+    );
+    assert!(
+        m["min_distance_m"].as_f64().unwrap() >= 0.0,
+        "whole arm: {s:#}"
+    );
 
     // Perception detected the marker in the cell's frames and kept up with them.
     let log = std::fs::read_to_string(out.join("perception.log")).unwrap();
