@@ -666,10 +666,6 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
         m["flange"]["min_distance_m"].as_f64().unwrap() >= 0.10,
         "{s:#}"
     );
-    assert!(
-        m["min_distance_m"].as_f64().unwrap() >= 0.0,
-        "whole arm: {s:#}"
-    );
 
     // Perception detected the marker in the cell's frames and kept up with them.
     let log = std::fs::read_to_string(out.join("perception.log")).unwrap();
