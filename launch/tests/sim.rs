@@ -421,8 +421,8 @@ fn longest_run(trace: &[sim::TraceRow], f: impl Fn(&sim::TraceRow) -> bool) -> u
 
 #[test]
 fn a_hand_passing_through_the_robot_moves_it_out_of_the_way_and_back() {
-    // A 2 m/s reach from the operator's side straight through where the robot is due.
-    let r = run_with("22_through_ee_backward_fast.toml", &[]);
+    // A dart (1.9 m/s) onto the robot before it has left the start of the task.
+    let r = run_with("20_dart_still_start.toml", &[]);
     let m = &r.metrics;
     assert!(m.completed && m.limit_violations == 0, "{m:?}");
     assert_eq!((m.robot_caused, m.flange.robot_caused), (0, 0), "{m:?}");
@@ -444,11 +444,8 @@ fn a_hand_passing_through_the_robot_moves_it_out_of_the_way_and_back() {
     let along = t.offset.normalize().dot(&v.normalize()).abs();
     assert!(along < 0.5, "across the hand's motion: cos {along}");
     assert!(r.trace.last().unwrap().offset.norm() < 1e-6, "and back");
-    // Without evasion the same hand comes 4 cm nearer the flange, and the arm closes in on it.
-    let still = run_with(
-        "22_through_ee_backward_fast.toml",
-        &[("avoidance.evade", 0.0)],
-    );
+    // Without evasion the same hand comes 5 cm nearer the flange, and the arm closes in on it.
+    let still = run_with("20_dart_still_start.toml", &[("avoidance.evade", 0.0)]);
     let (with, without) = (
         m.flange.min_distance_m.unwrap(),
         still.metrics.flange.min_distance_m.unwrap(),

@@ -726,6 +726,39 @@ pub fn guard<'a>(
     start - *v
 }
 
+/// [`guard`] for the whole arm: for each hand point the arm's closest point (`pose`) approaches
+/// it at `G · v` for a flange velocity `v` (`G` through the elbow-held rate map `m`); that
+/// approach is limited to the speed from which the point, braking at `decel · |G|`, stops before
+/// the gap falls below `gap_m`. Returns the velocity removed.
+pub fn arm_guard<'a>(
+    hand: impl IntoIterator<Item = &'a HandPoint>,
+    pose: &panda::arm::ArmPose,
+    m: &nalgebra::Matrix6x3<f64>,
+    v: &mut Vector3<f64>,
+    gap_m: f64,
+    cfg: &AvoidanceConfig,
+) -> Vector3<f64> {
+    let start = *v;
+    for h in hand {
+        let c = pose.closest(&h.mean, cfg.hand_radius_m);
+        let g = Vector3::from_fn(|k, _| {
+            let rates = panda::kinematics::elbow_held_rates(m, &Vector3::ith(k, 1.0));
+            pose.point_velocity(c.link, &c.surface_point, &rates)
+                .dot(&c.normal)
+        });
+        let gn = g.norm();
+        if gn < 1e-9 {
+            continue;
+        }
+        let allowed = stopping_speed(c.gap - h.radius - gap_m, cfg.brake_decel_mps2 * gn, 0.0);
+        let toward = g.dot(v);
+        if toward > allowed {
+            *v -= g * ((toward - allowed) / (gn * gn));
+        }
+    }
+    start - *v
+}
+
 /// The velocity `v` at `x` limited, axis by axis, to what can still stop inside the box
 /// braking at `decel`.
 pub fn box_envelope(x: &Vector3<f64>, v: &mut Vector3<f64>, cfg: &AvoidanceConfig, decel: f64) {
@@ -862,6 +895,78 @@ mod tests {
             e.advance(&c, &Vector3::zeros(), dt, &cfg);
         }
         assert!(e.offset.norm() < 1e-3, "{:?}", e.offset);
+    }
+
+    /// The ready pose moving its flange at 0.8 m/s along +y, and a hand `d` from the forearm's
+    /// midpoint on the side that point moves to.
+    fn arm_case(
+        d: f64,
+    ) -> (
+        ArmMotion,
+        Vector3<f64>,
+        Vector3<f64>,
+        nalgebra::Matrix6x3<f64>,
+        HandPoint,
+    ) {
+        let q = panda::kinematics::Joints::from_row_slice(&panda::Q_HOME);
+        let (j, flange) = panda::kinematics::jacobian(&q);
+        let m = panda::kinematics::elbow_held_map(&j).unwrap();
+        let pose = panda::arm::ArmModel::default().place(&q);
+        let v_path = Vector3::new(0.0, 0.8, 0.0);
+        let dq = panda::kinematics::elbow_held_rates(&m, &v_path);
+        let p = pose.segment_point(2, 0.5);
+        let vp = pose.point_velocity(2, &p, &dq);
+        let hand = still(p + vp.normalize() * d);
+        let arm = ArmMotion {
+            pose,
+            dq_now: dq,
+            dq_path: dq,
+        };
+        (arm, flange.translation.vector, v_path, m, hand)
+    }
+
+    #[test]
+    fn the_arm_rule_sees_a_hand_at_the_forearm_that_the_flange_rule_does_not() {
+        let cfg = AvoidanceConfig::default();
+        // The hand's sphere 0.05 m from the forearm's capsule, 1 cm beyond the stop gap.
+        let (arm, x, v_path, _, hand) = arm_case(0.17);
+        assert!((hand.mean - x).norm() > 0.3, "the flange is far");
+        assert_eq!(separation_scale(&[hand], &x, &v_path, &v_path, &cfg), 1.0);
+        let s = arm_separation_scale(&[hand], &arm, &v_path, &cfg);
+        assert!(s > 0.0 && s < 1.0, "slowed: {s}");
+        // Nearer, the gap (0.13 − 0.08 − 0.04) is inside the stop gap: a stop.
+        let (arm, _, _, _, near) = arm_case(0.13);
+        assert_eq!(arm_separation_scale(&[near], &arm, &v_path, &cfg), 0.0);
+        // Moving the other way the forearm leaves the hand: not slowed.
+        let back = ArmMotion {
+            dq_now: -arm.dq_now,
+            dq_path: -arm.dq_path,
+            ..arm
+        };
+        assert_eq!(arm_separation_scale(&[near], &back, &(-v_path), &cfg), 1.0);
+    }
+
+    #[test]
+    fn the_arm_guard_brakes_only_what_brings_the_arm_closer() {
+        let cfg = AvoidanceConfig::default();
+        let (arm, _, v_path, m, hand) = arm_case(0.13);
+        let mut v = v_path;
+        let removed = arm_guard([&hand], &arm.pose, &m, &mut v, 0.04, &cfg);
+        assert!(removed.norm() > 0.0);
+        // What is left no longer moves the forearm's nearest point towards the hand.
+        let c = arm.pose.closest(&hand.mean, cfg.hand_radius_m);
+        let rates = panda::kinematics::elbow_held_rates(&m, &v);
+        let toward = arm
+            .pose
+            .point_velocity(c.link, &c.surface_point, &rates)
+            .dot(&c.normal);
+        assert!(toward <= 1e-9, "{toward}");
+        let mut away = -v_path;
+        assert_eq!(
+            arm_guard([&hand], &arm.pose, &m, &mut away, 0.04, &cfg),
+            Vector3::zeros()
+        );
+        assert_eq!(away, -v_path);
     }
 
     #[test]

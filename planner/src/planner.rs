@@ -22,7 +22,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::PlannerError;
 use crate::avoidance::{
-    ArmMotion, Evasion, HandPoint, arm_separation_scale, graded_speed_scale, guard,
+    ArmMotion, Evasion, HandPoint, arm_guard, arm_separation_scale, graded_speed_scale, guard,
     separation_scale,
 };
 use crate::bspline::{Basis, ORDER};
@@ -144,6 +144,9 @@ pub struct Planner {
     hand: Vec<HandPoint>,
     evasion: Evasion,
     arm_model: panda::arm::ArmModel,
+    /// The arm at this step's measured joints and its elbow-held rate map, when deviation 5
+    /// applies (set by the whole-arm rule, used by the guard).
+    arm_now: Option<(panda::arm::ArmPose, nalgebra::Matrix6x3<f64>)>,
     ahead: Vec<Prepared>,
     log_emission: Vec<f64>,
     out: Setpoint,
@@ -205,6 +208,7 @@ impl Planner {
             hand: Vec::with_capacity(cap),
             evasion: Evasion::default(),
             arm_model: panda::arm::ArmModel::default(),
+            arm_now: None,
             ahead: Vec::with_capacity(cap),
             log_emission: vec![0.0; n],
             cfg,
@@ -594,7 +598,8 @@ impl Planner {
 
     /// The stopping-distance rule for the whole arm (deviation 5); 1 without avoidance, with it
     /// off, without joints, or where the arm is singular (the bridge brakes it there).
-    fn arm_separation_scale(&self, robot: &RobotInput) -> f64 {
+    fn arm_separation_scale(&mut self, robot: &RobotInput) -> f64 {
+        self.arm_now = None;
         let av = &self.cfg.avoidance;
         let Some(q) = robot.joints else {
             return 1.0;
@@ -613,7 +618,8 @@ impl Planner {
             dq_now: panda::kinematics::elbow_held_rates(&m, &self.out.velocity),
             dq_path: panda::kinematics::elbow_held_rates(&m, &v_path),
         };
-        arm_separation_scale(&self.hand, &arm, &v_path, av)
+        self.arm_now = Some((arm.pose, m));
+        arm_separation_scale(&self.hand, &arm, &v_path, &self.cfg.avoidance)
     }
 
     /// Eq. (10b) and the rate limits: the new `alpha` from `alpha_hat`, the stopping-distance
@@ -691,7 +697,16 @@ impl Planner {
         let prev = self.out.position;
         let mut vel = v + e.velocity;
         let near = self.hand.iter().filter(|h| h.horizon_s <= 0.1);
-        let removed = guard(near, &prev, &mut vel, av.guard_m, av.brake_decel_mps2);
+        let mut removed = Vector3::zeros();
+        if let Some((pose, m)) = &self.arm_now {
+            // The whole arm first (deviation 5): no command velocity that brings the arm's
+            // nearest point towards a hand faster than it could stop short of it; then the
+            // flange's own rule, which has the last word.
+            let gap = av.guard_m - av.hand_radius_m - self.arm_model.capsules[4].radius;
+            let near_arm = self.hand.iter().filter(|h| h.horizon_s <= 0.1);
+            removed += arm_guard(near_arm, pose, m, &mut vel, gap, &av);
+        }
+        removed += guard(near, &prev, &mut vel, av.guard_m, av.brake_decel_mps2);
         if removed != Vector3::zeros() {
             let dv = -removed;
             e.offset += dv * dt;

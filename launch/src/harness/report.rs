@@ -12,7 +12,7 @@ use crate::atomic_file;
 /// The trace as CSV.
 pub fn trace_csv(run: &SimRun) -> String {
     let mut s = String::from(
-        "t,ee_x,ee_y,ee_z,sp_x,sp_y,sp_z,hand_x,hand_y,hand_z,est_x,est_y,est_z,alpha,state,mode,alpha_hat,alpha_sep,off_x,off_y,off_z,arm_gap,arm_link,q1,q2,q3,q4,q5,q6,q7\n",
+        "t,ee_x,ee_y,ee_z,sp_x,sp_y,sp_z,hand_x,hand_y,hand_z,est_x,est_y,est_z,alpha,state,mode,alpha_hat,alpha_sep,off_x,off_y,off_z,alpha_arm,arm_gap,arm_link,q1,q2,q3,q4,q5,q6,q7\n",
     );
     let opt = |s: &mut String, v: Option<nalgebra::Vector3<f64>>| match v {
         Some(v) => {
@@ -33,6 +33,7 @@ pub fn trace_csv(run: &SimRun) -> String {
             ",{:.5},{},{:?},{:.5},{:.5},{:.5},{:.5},{:.5}",
             r.alpha, r.state, r.mode, r.alpha_hat, r.alpha_sep, r.offset.x, r.offset.y, r.offset.z
         );
+        let _ = write!(s, ",{:.5}", r.alpha_arm);
         match r.arm {
             Some((gap, link)) => {
                 let _ = write!(s, ",{gap:.5},{}", panda::arm::PANDA_CAPSULES[link].name);

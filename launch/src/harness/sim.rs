@@ -77,6 +77,8 @@ pub struct TraceRow {
     pub alpha_hat: f64,
     /// The stopping-distance rule's (§9).
     pub alpha_sep: f64,
+    /// Its whole-arm part (§10).
+    pub alpha_arm: f64,
     /// The command's offset from the deformed curve (evasion, guard; m).
     pub offset: Vector3<f64>,
     /// HMM state.
@@ -225,6 +227,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
                 alpha: setpoint.alpha,
                 alpha_hat: stage.planner.last().alpha_hat,
                 alpha_sep: stage.planner.last().alpha_sep,
+                alpha_arm: stage.planner.last().alpha_arm,
                 offset: stage.planner.last().offset,
                 state: setpoint.state,
                 mode: c.out.mode,
