@@ -2,6 +2,9 @@
 //!
 //! * `planner_step/n7_obs1`: the paper's set-up (N = 7, one obstacle point). Target ≤ 2 µs.
 //! * `planner_step/n64_obs8`: N = 64 with 8 obstacle points. Target ≤ 40 µs.
+//! * `planner_step/n7_obs5_arm`: N = 7 with the estimate and four predictions and the measured
+//!   joints, so the whole-arm rule and guard (deviation 5) run too. Target ≤ 2 µs for the arm's
+//!   part (`cargo bench -p panda --bench arm_distance`).
 //! * `scaling/*`: N ∈ {8, 16, 32, 64} × obstacle points ∈ {1, 8}, to check linear scaling.
 
 use std::hint::black_box;
@@ -42,23 +45,35 @@ fn obstacles(k: usize) -> Vec<ObstaclePoint> {
 }
 
 fn bench_one(c: &mut Criterion, group: &str, n: usize, k: usize) {
+    bench_with(c, group, n, k, None);
+}
+
+fn bench_with(c: &mut Criterion, group: &str, n: usize, k: usize, joints: Option<[f64; 7]>) {
     let mut p = Planner::new(PlannerConfig::default(), task(n)).unwrap();
     let obs = obstacles(k);
-    let robot = RobotInput::default();
+    let robot = RobotInput {
+        ee_position: None,
+        joints,
+    };
     for _ in 0..1000 {
         p.step(&obs, &robot, 1e-3).unwrap();
     }
     let mut g = c.benchmark_group(group);
-    g.bench_function(BenchmarkId::from_parameter(format!("n{n}_obs{k}")), |b| {
-        b.iter(|| {
-            black_box(p.step(black_box(&obs), &robot, 1e-3).unwrap().alpha);
-        })
-    });
+    let arm = if joints.is_some() { "_arm" } else { "" };
+    g.bench_function(
+        BenchmarkId::from_parameter(format!("n{n}_obs{k}{arm}")),
+        |b| {
+            b.iter(|| {
+                black_box(p.step(black_box(&obs), &robot, 1e-3).unwrap().alpha);
+            })
+        },
+    );
     g.finish();
 }
 
 fn planner_step(c: &mut Criterion) {
     bench_one(c, "planner_step", 7, 1);
+    bench_with(c, "planner_step", 7, 5, Some(panda::Q_HOME));
     bench_one(c, "planner_step", 64, 8);
 }
 
