@@ -73,6 +73,7 @@ fn bench_with(c: &mut Criterion, group: &str, n: usize, k: usize, joints: Option
 
 fn planner_step(c: &mut Criterion) {
     bench_one(c, "planner_step", 7, 1);
+    bench_one(c, "planner_step", 7, 5);
     bench_with(c, "planner_step", 7, 5, Some(panda::Q_HOME));
     bench_one(c, "planner_step", 64, 8);
 }
