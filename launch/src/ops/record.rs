@@ -307,7 +307,7 @@ fn capsule(
             }),
             bottom_scale: 1.0,
             top_scale: 1.0,
-            color: c.clone(),
+            color: c,
         });
     }
     for p in [a, b] {
@@ -315,7 +315,7 @@ fn capsule(
             p,
             &UnitQuaternion::identity(),
             Vector3::repeat(2.0 * r),
-            c.clone(),
+            c,
         ));
     }
 }
