@@ -1,6 +1,6 @@
 //! `hrc tune`: a parameter grid (or a seeded random search) over a scenario suite, with the
 //! lockstep simulation on both cores; every point's safety and productivity, and the Pareto
-//! front of rho (higher is better) against task-time overhead (lower is better).
+//! front of rho (the whole arm's, higher is better) against task-time overhead (lower is better).
 //!
 //! Grid file:
 //!
@@ -302,7 +302,7 @@ pub fn table(ev: &[Evaluated]) -> String {
     for n in &names {
         s += &format!("{n} | ");
     }
-    s += "rho (%) | encounters | completed (%) | passed (%) | time overhead (%) | ΔL | T_stop (s) | min dist (m) | Pareto |\n|";
+    s += "rho (%) | encounters | completed (%) | passed (%) | time overhead (%) | ΔL | T_stop (s) | min gap (m) | Pareto |\n|";
     for _ in 0..names.len() + 9 {
         s += "---|";
     }
