@@ -455,6 +455,42 @@ fn a_hand_passing_through_the_robot_moves_it_out_of_the_way_and_back() {
 }
 
 #[test]
+fn a_tool_on_the_flange_is_part_of_the_arm() {
+    // A hand resting 7 cm below the path; the robot carries a 0.2 m tool pointing down.
+    let (plain, dir) = scenario("26_rest_7cm_below.toml");
+    let mut tooled = plain.clone();
+    tooled.robot.tool_length_m = 0.2;
+    tooled.robot.tool_radius_m = 0.04;
+    tooled.validate().unwrap();
+    let opts = SimOptions {
+        trace_every: 1,
+        ..SimOptions::default()
+    };
+    let (a, b) = (
+        sim::run(&plain, &dir, &opts).unwrap(),
+        sim::run(&tooled, &dir, &opts).unwrap(),
+    );
+    let tool_nearest = |r: &sim::SimRun| {
+        r.trace
+            .iter()
+            .any(|t| t.arm.is_some_and(|(g, l)| l == 5 && g < 0.2))
+    };
+    assert!(!tool_nearest(&a), "no tool: never the nearest capsule");
+    assert!(tool_nearest(&b), "the tool comes nearest the hand");
+    let (ga, gb) = (
+        a.metrics.min_distance_m.unwrap(),
+        b.metrics.min_distance_m.unwrap(),
+    );
+    assert!(gb < ga - 0.01, "the tool is nearer the hand: {gb} vs {ga}");
+    // The planner and the bridge see it too: clear of it, and every pass done.
+    assert!(
+        gb >= 0.0 && b.metrics.completed && b.metrics.robot_caused == 0,
+        "{:?}",
+        b.metrics
+    );
+}
+
+#[test]
 fn the_arm_rule_stops_the_forearm_short_of_a_hand_the_flange_never_nears() {
     let suite = Scenario::load_suite(&suite_dir()).unwrap();
     let arm: Vec<_> = suite

@@ -208,7 +208,9 @@ pub fn run(common: &Common) -> Result<()> {
     cfg.validate()?;
     crate::common::apply_rt(&cfg.rt)?;
     let (sc, _) = common.scenario()?;
-    let mut process = PlannerProcess::new(stage(&cfg, &sc.task, &sc.planner)?, cfg.period_s);
+    let mut stage = stage(&cfg, &sc.task, &sc.planner)?;
+    stage.planner.set_arm_model(sc.robot.arm());
+    let mut process = PlannerProcess::new(stage, cfg.period_s);
     let ipc = Ipc::new("planner", &common.prefix)?;
     let obstacles = ipc.subscriber(topics::OBSTACLE, 16, true)?;
     let states = ipc.subscriber(topics::STATE, 1, false)?;

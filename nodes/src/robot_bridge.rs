@@ -123,6 +123,8 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
         cfg.backend = b;
     }
     cfg.validate()?;
+    // The cell's tool (the scenario's `[robot]`) for the whole-arm monitor and guard.
+    cfg.bridge.tool = common.scenario()?.0.robot.tool();
     crate::common::apply_rt(&cfg.rt)?;
     if let Err(e) = msgs::rt::set_timer_slack_ns(1) {
         tracing::warn!("timer slack not set: {e}");

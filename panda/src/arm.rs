@@ -100,6 +100,25 @@ pub const PANDA_CAPSULES: [CapsuleSpec; CAPSULES] = [
     },
 ];
 
+/// A tool on the flange: a capsule along the flange's z axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tool {
+    /// Length beyond the flange (m; 0: no tool).
+    pub length_m: f64,
+    /// Radius (m).
+    pub radius_m: f64,
+}
+
+impl Default for Tool {
+    /// No tool (the task's point is the flange).
+    fn default() -> Self {
+        Self {
+            length_m: 0.0,
+            radius_m: PANDA_CAPSULES[CAPSULES - 1].radius,
+        }
+    }
+}
+
 /// The arm model: the capsules and the tool.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmModel {
@@ -120,6 +139,11 @@ impl Default for ArmModel {
 }
 
 impl ArmModel {
+    /// A Panda carrying `tool`.
+    pub fn with(tool: Tool) -> Self {
+        Self::with_tool(tool.length_m, tool.radius_m)
+    }
+
     /// A Panda with a tool of `length` (m) and `radius` (m).
     pub fn with_tool(length: f64, radius: f64) -> Self {
         let mut m = Self {
@@ -134,15 +158,20 @@ impl ArmModel {
     pub fn validate(&self) -> Result<(), String> {
         if !(self.tool_length_m.is_finite() && (0.0..=0.5).contains(&self.tool_length_m)) {
             return Err(format!(
-                "arm.tool_length_m must be within [0, 0.5] m, got {}",
+                "robot.tool_length_m must be within [0, 0.5] m, got {}",
                 self.tool_length_m
             ));
         }
         for c in &self.capsules {
             if !(c.radius.is_finite() && c.radius > 0.0 && c.radius <= 0.5) {
+                let field = if c.name == "tool" {
+                    "robot.tool_radius_m".to_string()
+                } else {
+                    format!("the {} capsule's radius", c.name)
+                };
                 return Err(format!(
-                    "arm capsule {}: radius must be within (0, 0.5] m, got {}",
-                    c.name, c.radius
+                    "{field} must be within (0, 0.5] m, got {}",
+                    c.radius
                 ));
             }
         }

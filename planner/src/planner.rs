@@ -345,6 +345,17 @@ impl Planner {
         best_u
     }
 
+    /// Use `model` for the whole arm (deviation 5): the cell's tool. The Panda without a tool by
+    /// default.
+    pub fn set_arm_model(&mut self, model: panda::arm::ArmModel) {
+        self.arm_model = model;
+    }
+
+    /// The arm model in use.
+    pub fn arm_model(&self) -> &panda::arm::ArmModel {
+        &self.arm_model
+    }
+
     /// One planner step of length `dt` (s) with the obstacle points of this instant (the
     /// current estimate and any predictions; empty when no hand is tracked).
     pub fn step(

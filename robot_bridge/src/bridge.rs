@@ -58,6 +58,10 @@ pub struct BridgeConfig {
     /// it (m; 0 switches the rule off): the last, 1 kHz line of ISO/TS 15066's rule that the
     /// robot must not close in on a person.
     pub guard_m: f64,
+    /// The tool on the flange, for the whole-arm distance (not in the bridge's file: it is the
+    /// cell's, from the scenario's `[robot]`).
+    #[serde(skip)]
+    pub tool: panda::arm::Tool,
 }
 
 impl Default for BridgeConfig {
@@ -78,6 +82,7 @@ impl Default for BridgeConfig {
             workspace_max: WORKSPACE_MAX,
             ssm: SsmConfig::default(),
             guard_m: 0.13,
+            tool: panda::arm::Tool::default(),
         }
     }
 }
@@ -278,11 +283,14 @@ impl Bridge {
             return None;
         }
         let dq = self.joints.as_ref().map(|m| m.joint_rates(&self.motion.v));
-        Some(
-            self.cfg
-                .ssm
-                .evaluate_robot(&h, joints, dq.as_ref(), &self.motion.p, &self.motion.v),
-        )
+        Some(self.cfg.ssm.evaluate_robot(
+            &h,
+            &panda::arm::ArmModel::with(self.cfg.tool),
+            joints,
+            dq.as_ref(),
+            &self.motion.p,
+            &self.motion.v,
+        ))
     }
 
     /// The guard's direction: with a hand inside `guard_m` of the flange (or, where the joints
@@ -299,7 +307,7 @@ impl Bridge {
             .filter(|h| h.iter().all(|v| v.is_finite()))?;
         let q = joints.filter(|q| q.iter().all(|v| v.is_finite()));
         if let (Some(q), Some(map)) = (q, self.joints.as_ref()) {
-            let model = panda::arm::ArmModel::default();
+            let model = panda::arm::ArmModel::with(self.cfg.tool);
             let arm = model.place(&panda::kinematics::Joints::from_row_slice(q));
             let c = arm.closest(&h, self.cfg.ssm.hand_radius_m);
             let threshold = self.cfg.guard_m - self.cfg.ssm.hand_radius_m - arm.radius[4];

@@ -137,19 +137,19 @@ impl SsmConfig {
         self.verdict(c.gap.max(0.0), towards)
     }
 
-    /// Evaluate for a hand at `hand` and the robot: the whole arm at joints `q` (the closest
+    /// Evaluate for a hand at `hand` and the robot (`model`, with its tool): the whole arm at joints `q` (the closest
     /// point's speed from the joint rates `dq`, or from the flange's velocity `v` through the
     /// elbow-held rates at `q`), or without joints the flange at `p` moving at `v` with its
     /// capsule and the hand's sphere taken off the distance.
     pub fn evaluate_robot(
         &self,
         hand: &Vector3<f64>,
+        model: &panda::arm::ArmModel,
         q: Option<&[f64; 7]>,
         dq: Option<&Joints>,
         p: &Vector3<f64>,
         v: &Vector3<f64>,
     ) -> SsmVerdict {
-        let model = panda::arm::ArmModel::default();
         match q.filter(|q| q.iter().all(|x| x.is_finite())) {
             Some(q) => {
                 let q = Joints::from_row_slice(q);

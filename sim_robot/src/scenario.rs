@@ -49,6 +49,45 @@ pub struct Scenario {
     /// The rendered camera (used when `camera.source = "rendered"`).
     #[serde(default)]
     pub vision: VisionConfig,
+    /// The robot of the cell: its tool, for the whole-arm distance of the planner, the bridge
+    /// and the metrics.
+    #[serde(default)]
+    pub robot: RobotCell,
+}
+
+/// `[robot]`: what the cell's Panda carries on its flange.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotCell {
+    /// Tool length beyond the flange along its z axis (m; 0: no tool).
+    pub tool_length_m: f64,
+    /// Tool radius (m).
+    pub tool_radius_m: f64,
+}
+
+impl Default for RobotCell {
+    fn default() -> Self {
+        let t = panda::arm::Tool::default();
+        Self {
+            tool_length_m: t.length_m,
+            tool_radius_m: t.radius_m,
+        }
+    }
+}
+
+impl RobotCell {
+    /// The tool.
+    pub fn tool(&self) -> panda::arm::Tool {
+        panda::arm::Tool {
+            length_m: self.tool_length_m,
+            radius_m: self.tool_radius_m,
+        }
+    }
+
+    /// The arm model with the tool.
+    pub fn arm(&self) -> panda::arm::ArmModel {
+        panda::arm::ArmModel::with(self.tool())
+    }
 }
 
 /// A scenario that cannot be used.
@@ -152,6 +191,7 @@ impl Scenario {
             .map_err(|e| e.to_string().replace("field `", "field `perception."))?;
         self.camera.validate()?;
         self.vision.validate()?;
+        self.robot.arm().validate()?;
         Ok(())
     }
 
@@ -277,6 +317,18 @@ hold_s = 3
             (
                 MINIMAL.replace("pass_time_s = 4", "pass_time_s = \"four\""),
                 "pass_time_s",
+            ),
+            (
+                MINIMAL.replace("[hand]", "[robot]\ntool_length_m = 0.9\n[hand]"),
+                "robot.tool_length_m",
+            ),
+            (
+                MINIMAL.replace("[hand]", "[robot]\ntool_radius_m = 0\n[hand]"),
+                "robot.tool_radius_m",
+            ),
+            (
+                MINIMAL.replace("[hand]", "[robot]\ngripper = 1\n[hand]"),
+                "gripper",
             ),
         ] {
             let e = Scenario::parse(&edit, "t").and_then(|s| {

@@ -38,8 +38,6 @@ pub const HYSTERESIS_M: f64 = 0.05;
 pub const SAFETY_M: f64 = 0.10;
 /// Radius of the hand's sphere for the whole-arm distance (m).
 pub const HAND_RADIUS_M: f64 = 0.04;
-/// Radius of the capsule at the flange (m).
-const FLANGE_CAPSULE_M: f64 = panda::arm::PANDA_CAPSULES[4].radius;
 /// Engagement distance of the whole arm: the gap between the hand's sphere and the capsules (m).
 pub const ARM_ENGAGEMENT_M: f64 = 0.20;
 /// Safety distance of the whole arm (gap, m): the flange's 0.10 m less the hand's and the
@@ -336,6 +334,12 @@ impl MetricsBuilder {
         }
     }
 
+    /// The arm model of the whole-arm figures (the cell's tool; no tool by default).
+    pub fn with_arm(mut self, model: ArmModel) -> Self {
+        self.model = model;
+        self
+    }
+
     /// Distance from `x` to the sampled nominal path: a scan of the 40 segments around the
     /// last nearest one (the EE moves at most a few millimetres per sample), and of the whole
     /// path every 100 samples so that a jump to another part of the path is found.
@@ -443,7 +447,7 @@ impl MetricsBuilder {
             // Without joints the flange stands for the arm (its capsule and the hand's sphere).
             None => self
                 .arm
-                .observe(d - HAND_RADIUS_M - FLANGE_CAPSULE_M, approach),
+                .observe(d - HAND_RADIUS_M - self.model.capsules[4].radius, approach),
         }
     }
 

@@ -120,7 +120,8 @@ pub fn metrics_for(planner: &Planner, sc: &Scenario) -> (MetricsBuilder, Vec<Vec
     let path: Vec<Vector3<f64>> = (0..=400)
         .map(|i| basis.eval(ctrl, i as f64 / 400.0).p)
         .collect();
-    let m = MetricsBuilder::new(&path, basis.arc_length(ctrl), sc.nominal_task_time_s());
+    let m = MetricsBuilder::new(&path, basis.arc_length(ctrl), sc.nominal_task_time_s())
+        .with_arm(sc.robot.arm());
     (m, path)
 }
 
@@ -142,7 +143,8 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         .map_err(anyhow::Error::msg)
         .context("camera")?;
     let mut tracker = Tracker::new(sc.perception.clone())?;
-    let planner = Planner::new(planner_cfg, sc.task.clone())?;
+    let mut planner = Planner::new(planner_cfg, sc.task.clone())?;
+    planner.set_arm_model(sc.robot.arm());
     // The robot starts at rest on the task's first point (flange pointing down, as in the ready
     // pose), the joints found by inverse kinematics from the ready pose.
     let first = planner.last().position;
@@ -153,6 +155,7 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
             enabled: opts.ssm,
             ..SsmConfig::default()
         },
+        tool: sc.robot.tool(),
         ..BridgeConfig::default()
     };
     let mut bridge = BridgeStage::new(bridge_cfg, start).map_err(anyhow::Error::msg)?;
@@ -233,7 +236,9 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
                 mode: c.out.mode,
                 q: c.measured.q,
                 arm: hand_now.map(|h| {
-                    let a = panda::arm::ArmModel::default()
+                    let a = sc
+                        .robot
+                        .arm()
                         .place(&panda::kinematics::Joints::from_row_slice(&c.measured.q));
                     let p = a.closest(&h, super::metrics::HAND_RADIUS_M);
                     (p.gap, p.link)

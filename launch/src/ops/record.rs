@@ -75,6 +75,7 @@ pub struct SceneModel {
     basis: planner::bspline::Basis,
     nominal: Vec<Vector3<f64>>,
     nominal_path: Vec<fg::Point3>,
+    arm: panda::arm::ArmModel,
 }
 
 fn p3(v: &Vector3<f64>) -> fg::Point3 {
@@ -166,6 +167,7 @@ impl SceneModel {
             basis,
             nominal,
             nominal_path,
+            arm: sc.robot.arm(),
         })
     }
 
@@ -263,7 +265,8 @@ impl SceneModel {
         }
         if let Some(q) = q.filter(|q| q.iter().all(|v| v.is_finite())) {
             let mut arm = entity("arm");
-            let placed = panda::arm::ArmModel::default()
+            let placed = self
+                .arm
                 .place(&panda::kinematics::Joints::from_row_slice(q));
             for (k, (a, b)) in placed.segments.iter().enumerate() {
                 capsule(

@@ -155,6 +155,7 @@ pub fn step(
                 }
                 .evaluate_robot(
                     &h.mean,
+                    planner.arm_model(),
                     robot.joints.as_ref(),
                     None,
                     &ee,
