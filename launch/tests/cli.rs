@@ -177,3 +177,33 @@ fn up_with_an_invalid_scenario_is_refused_and_writes_nothing() {
     assert!(err.contains("task.pass_time_s"), "{err}");
     assert!(!out.exists(), "a refused run left {}", out.display());
 }
+
+#[test]
+fn up_into_a_folder_that_holds_a_recording_is_refused_and_writes_nothing() {
+    let out = tmp("up-twice");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("run.mcap"), b"an earlier run").unwrap();
+    let o = hrc()
+        .args([
+            "up",
+            "--prefix",
+            &format!("hrc-cli-up-twice-{}", std::process::id()),
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("already holds a recording"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name())
+        .collect();
+    assert_eq!(left, ["run.mcap"], "nothing written beside it");
+    assert_eq!(
+        std::fs::read(out.join("run.mcap")).unwrap(),
+        b"an earlier run"
+    );
+}

@@ -759,3 +759,52 @@ fn the_soak_script_reports_the_run_beside_the_machine_floor() {
         assert!(!out.join("refused").exists());
     }
 }
+
+#[test]
+fn run_sh_uses_the_built_binary_and_stops_in_order_on_sigint() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let out = tmp("run_sh");
+    let _ = std::fs::remove_dir_all(&out);
+    // A `cargo` that fails first on the PATH: the script must not build when the binary is there.
+    let bin = tmp("run_sh_bin");
+    let fake = bin.join("cargo");
+    std::fs::write(&fake, "#!/bin/sh\necho cargo must not run >&2\nexit 1\n").unwrap();
+    std::fs::set_permissions(&fake, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let child = Command::new("bash")
+        .arg(root().join("launch/run.sh"))
+        .arg(root().join("launch/scenarios/demo.toml"))
+        .arg(prefix("runsh"))
+        .env("HRC", env!("CARGO_BIN_EXE_hrc"))
+        .env("HRC_OUT", &out)
+        .env("PATH", path)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Mid-run (the demo's hand is in the cell), interrupt the script alone.
+    std::thread::sleep(Duration::from_secs(4));
+    signal(child.id(), "-INT");
+    let o = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{text}\n{err}");
+    assert!(
+        !text.contains("Compiling") && !err.contains("Compiling"),
+        "{err}"
+    );
+    assert!(!err.contains("did not stop"), "{err}");
+    // The recorder, stopped last, closed a complete file holding the robot's last states.
+    assert!(!out.join("run.mcap.part").exists());
+    let rec = Recording::load(&out.join("run.mcap")).unwrap();
+    assert!(!rec.states.is_empty());
+    // The bridge stopped before the cell, and the planner before the bridge: the last bridge
+    // state was written after the last setpoint.
+    let last_sp = rec.setpoints.last().unwrap().log_time;
+    let last_state = rec.states.last().unwrap().log_time;
+    assert!(last_state > last_sp, "{last_state} vs {last_sp}");
+}

@@ -355,6 +355,23 @@ struct Subs {
     truth: Sub<msgs::GroundTruth>,
 }
 
+/// Where a recorder started on `out` writes: `out` itself, or the first of `<stem>.2.mcap`,
+/// `<stem>.3.mcap`, … when `out` (or its `.part`) already exists, so that a restarted recorder
+/// (systemd's `Restart=`, a second start by hand) never overwrites an earlier recording.
+pub fn free_name(out: &Path) -> PathBuf {
+    let taken = |p: &Path| p.exists() || p.with_extension("mcap.part").exists();
+    if !taken(out) {
+        return out.to_path_buf();
+    }
+    let stem = out
+        .file_stem()
+        .map_or_else(|| "run".into(), |s| s.to_string_lossy().into_owned());
+    (2u32..)
+        .map(|k| out.with_file_name(format!("{stem}.{k}.mcap")))
+        .find(|p| !taken(p))
+        .expect("some free name")
+}
+
 /// Record until a signal (or the duration) and return the per-topic statistics.
 pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
     let _role = nodes::ownership::claim(&opts.prefix, "recorder")?;
@@ -369,8 +386,16 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
         state: ipc.subscriber(topics::STATE, MAX_BUFFER, false)?,
         truth: ipc.subscriber(topics::GROUND_TRUTH, MAX_BUFFER, false)?,
     };
-    let part = opts.out.with_extension("mcap.part");
-    if let Some(d) = opts.out.parent() {
+    let out = free_name(&opts.out);
+    if out != opts.out {
+        tracing::warn!(
+            "{} exists: recording into {} (a recording is never overwritten)",
+            opts.out.display(),
+            out.display()
+        );
+    }
+    let part = out.with_extension("mcap.part");
+    if let Some(d) = out.parent() {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
     let file =
@@ -589,9 +614,9 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
     })?;
     writer.finish()?;
     drop(writer);
-    std::fs::rename(&part, &opts.out)
-        .with_context(|| format!("renaming {} to {}", part.display(), opts.out.display()))?;
-    tracing::info!(out = %opts.out.display(), stats = ?by_topic, "recording written");
+    std::fs::rename(&part, &out)
+        .with_context(|| format!("renaming {} to {}", part.display(), out.display()))?;
+    tracing::info!(out = %out.display(), stats = ?by_topic, "recording written");
     Ok(by_topic)
 }
 
@@ -642,6 +667,21 @@ mod tests {
             s.see(q);
         }
         assert_eq!((s.count, s.gaps, s.restarts), (8, 1, 1));
+    }
+
+    #[test]
+    fn a_recorder_never_overwrites_a_recording() {
+        let d = std::env::temp_dir().join(format!("hrc_free_name_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        let out = d.join("run.mcap");
+        assert_eq!(free_name(&out), out);
+        std::fs::write(&out, b"x").unwrap();
+        assert_eq!(free_name(&out), d.join("run.2.mcap"));
+        // A cut-off segment (its .part) is taken too.
+        std::fs::write(d.join("run.2.mcap.part"), b"x").unwrap();
+        assert_eq!(free_name(&out), d.join("run.3.mcap"));
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]

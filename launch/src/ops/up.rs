@@ -284,6 +284,28 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         .map_err(anyhow::Error::msg)?
         .window()
         .map_or(0.0, |w| w.1);
+    // A run folder that already holds a recording belongs to an earlier run: refused before
+    // anything is written (its summary would mix the two).
+    if file.record
+        && let Some(old) = std::fs::read_dir(&opts.out_dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| {
+                let n = p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                n.starts_with("run.") && (n.ends_with(".mcap") || n.ends_with(".mcap.part"))
+            })
+    {
+        bail!(
+            "{} already holds a recording ({}): give another --out",
+            opts.out_dir.display(),
+            old.display()
+        );
+    }
     std::fs::create_dir_all(&opts.out_dir)
         .with_context(|| format!("creating {}", opts.out_dir.display()))?;
     std::fs::write(opts.out_dir.join("scenario.toml"), &scenario_text)?;
