@@ -13,8 +13,9 @@ use msgs::clock::{now_ns, ns_to_s};
 use msgs::ipc::{Ipc, Svc};
 use msgs::{Header, Stage, topics};
 use nalgebra::Vector3;
-use planner::{Planner, PlannerConfig, TaskConfig};
+use planner::{Planner, PlannerConfig};
 use serde::Deserialize;
+use sim_robot::scenario::Scenario;
 
 use crate::common::Common;
 use crate::stages::controllers::Controller;
@@ -192,14 +193,22 @@ impl PlannerProcess {
     }
 }
 
-/// The planner stage for a task and planner configuration.
-pub fn stage(
-    cfg: &PlannerNodeConfig,
-    task: &TaskConfig,
-    planner: &PlannerConfig,
-) -> Result<PlannerStage> {
-    let planner = Planner::new(planner_config(planner, cfg.xi)?, task.clone())?;
-    Ok(PlannerStage::new(cfg.controller, planner, cfg.rules()))
+/// The planner of a scenario: its task and planner settings (`xi` replaced when given) and
+/// its robot's arm model with the tool. The lockstep simulation and the process both build it
+/// here.
+pub fn planner_for(sc: &Scenario, xi: Option<f64>) -> Result<Planner> {
+    let mut planner = Planner::new(planner_config(&sc.planner, xi)?, sc.task.clone())?;
+    planner.set_arm_model(sc.robot.arm());
+    Ok(planner)
+}
+
+/// The planner stage of a scenario.
+pub fn stage(cfg: &PlannerNodeConfig, sc: &Scenario) -> Result<PlannerStage> {
+    Ok(PlannerStage::new(
+        cfg.controller,
+        planner_for(sc, cfg.xi)?,
+        cfg.rules(),
+    ))
 }
 
 /// Run the planner until a termination signal arrives.
@@ -208,9 +217,7 @@ pub fn run(common: &Common) -> Result<()> {
     cfg.validate()?;
     crate::common::apply_rt(&cfg.rt)?;
     let (sc, _) = common.scenario()?;
-    let mut stage = stage(&cfg, &sc.task, &sc.planner)?;
-    stage.planner.set_arm_model(sc.robot.arm());
-    let mut process = PlannerProcess::new(stage, cfg.period_s);
+    let mut process = PlannerProcess::new(stage(&cfg, &sc)?, cfg.period_s);
     let ipc = Ipc::new("planner", &common.prefix)?;
     let obstacles = ipc.subscriber(topics::OBSTACLE, 16, true)?;
     let states = ipc.subscriber(topics::STATE, 1, false)?;

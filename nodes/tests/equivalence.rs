@@ -61,11 +61,7 @@ fn estimates() -> Vec<Option<ObstacleEstimate>> {
 fn robot_and_bridge() -> (SimBackend, BridgeStage, PlannerNodeConfig) {
     let (sc, _) = nodes::load_scenario(None).unwrap();
     let cfg = PlannerNodeConfig::default();
-    let first = stage(&cfg, &sc.task, &sc.planner)
-        .unwrap()
-        .planner
-        .last()
-        .position;
+    let first = stage(&cfg, &sc).unwrap().planner.last().position;
     let mut robot = SimBackend::new(PandaConfig::resting_at(&first).unwrap());
     let start = robot.read().unwrap();
     let bridge = BridgeStage::new(BridgeConfig::default(), start).unwrap();
@@ -76,7 +72,7 @@ fn robot_and_bridge() -> (SimBackend, BridgeStage, PlannerNodeConfig) {
 fn lockstep(est: &[Option<ObstacleEstimate>]) -> Vec<Out> {
     let (sc, _) = nodes::load_scenario(None).unwrap();
     let (mut robot, mut bridge, cfg) = robot_and_bridge();
-    let mut planner = stage(&cfg, &sc.task, &sc.planner).unwrap();
+    let mut planner = stage(&cfg, &sc).unwrap();
     let mut ee = bridge.measured().pose.translation.vector;
     let mut q = bridge.measured().q;
     let mut last_obstacle: Option<ObstacleIn> = None;
@@ -123,7 +119,7 @@ fn lockstep(est: &[Option<ObstacleEstimate>]) -> Vec<Out> {
 fn processes(est: &[Option<ObstacleEstimate>]) -> Vec<Out> {
     let (sc, _) = nodes::load_scenario(None).unwrap();
     let (mut robot, mut bridge, cfg) = robot_and_bridge();
-    let mut planner = PlannerProcess::new(stage(&cfg, &sc.task, &sc.planner).unwrap(), 0.005);
+    let mut planner = PlannerProcess::new(stage(&cfg, &sc).unwrap(), 0.005);
     let prefix = format!("hrc_t_equiv_{}", std::process::id());
     let ipc = Ipc::new("equivalence", &prefix).unwrap();
     let mut est_pub = ipc.publisher(topics::OBSTACLE).unwrap();

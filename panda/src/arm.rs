@@ -22,6 +22,11 @@ use crate::spec::DOF;
 
 /// Capsules of the arm model.
 pub const CAPSULES: usize = 6;
+/// Index of the flange's capsule (joint 7 to the flange).
+pub const FLANGE_CAPSULE: usize = 4;
+/// Radius of the hand's sphere (m): half a palm's width around the marker on its back. The
+/// default of the planner's, the monitor's and the metrics' whole-arm distance.
+pub const HAND_RADIUS_M: f64 = 0.04;
 
 /// Where a capsule's end sits: the base frame's origin, a joint frame's origin, the flange, or
 /// the tool's tip.
@@ -176,6 +181,11 @@ impl ArmModel {
             }
         }
         Ok(())
+    }
+
+    /// Radius of the capsule at the flange (m): where the flange alone stands for the arm.
+    pub fn flange_radius(&self) -> f64 {
+        self.capsules[FLANGE_CAPSULE].radius
     }
 
     /// The capsules placed at joint positions `q`.

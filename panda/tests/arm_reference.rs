@@ -4,29 +4,13 @@
 //! golden-section search on the (convex) distance along the segment — no closed-form
 //! projection. Gap, link and closest point must agree to 1e-9 m.
 
+mod common;
+use common::{IDENTITY, Rng};
 use franka::{Frame, Model};
 use nalgebra::Vector3;
 use panda::arm::{ArmModel, CAPSULES};
 use panda::kinematics::Joints;
 use panda::{DOF, Q_MAX, Q_MIN};
-
-/// splitmix64 (as in `franka_reference.rs`).
-struct Rng(u64);
-
-impl Rng {
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        lo + (hi - lo) * ((z >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
-
-const IDENTITY: [f64; 16] = [
-    1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-];
 
 /// The segment ends from franka-rs's frames, in the order of `PANDA_CAPSULES` (base, upper arm,
 /// forearm, wrist, flange, tool of length `tool`).
@@ -89,7 +73,7 @@ fn sampled_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> (f6
 fn capsule_distance_matches_franka_frames_and_sampling_on_10000_cases() {
     let model = Model::native_fer();
     let arm = ArmModel::with_tool(0.1, 0.05);
-    let mut rng = Rng(0x15066);
+    let mut rng = Rng::new(0x15066);
     let (mut worst_gap, mut worst_point) = (0.0f64, 0.0f64);
     let mut near = 0;
     for case in 0..10_000 {

@@ -2,32 +2,12 @@
 //! offline FER model (`franka::Model::native_fer`) on 1000 random configurations inside the
 //! joint limits, and our error names against libfranka's.
 
+mod common;
+use common::{IDENTITY, Rng};
 use franka::{Frame, Model};
 use nalgebra::Vector3;
 use panda::kinematics::{Joints, flange_pose, jacobian};
 use panda::{DOF, Q_HOME, Q_MAX, Q_MIN};
-
-/// splitmix64: a seeded, dependency-free source of uniform samples for the configurations.
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        lo + (hi - lo) * ((z >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
-
-const IDENTITY: [f64; 16] = [
-    1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-];
 
 #[test]
 fn forward_kinematics_and_jacobian_match_franka_rs_on_1000_configurations() {

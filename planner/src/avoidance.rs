@@ -146,7 +146,7 @@ impl Default for AvoidanceConfig {
             trigger_m: 0.18,
             guard_m: 0.14,
             arm: true,
-            hand_radius_m: 0.04,
+            hand_radius_m: panda::arm::HAND_RADIUS_M,
             arm_stop_gap_m: 0.04,
             hold_m: 0.2,
             workspace_min: [0.30, -0.36, 0.18],

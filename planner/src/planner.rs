@@ -713,7 +713,7 @@ impl Planner {
             // The whole arm first (deviation 5): no command velocity that brings the arm's
             // nearest point towards a hand faster than it could stop short of it; then the
             // flange's own rule, which has the last word.
-            let gap = av.guard_m - av.hand_radius_m - self.arm_model.capsules[4].radius;
+            let gap = av.guard_m - av.hand_radius_m - self.arm_model.flange_radius();
             let near_arm = self.hand.iter().filter(|h| h.horizon_s <= 0.1);
             removed += arm_guard(near_arm, pose, m, &mut vel, gap, &av);
         }

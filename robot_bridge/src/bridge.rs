@@ -3,6 +3,7 @@
 //! limit-respecting filter; a finite command out. Pure: time is passed in. Allocates nothing.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use panda::arm::{ArmModel, ArmPose, FLANGE_CAPSULE};
 use panda::to_matrix;
 use serde::{Deserialize, Serialize};
 
@@ -270,27 +271,22 @@ impl Bridge {
         self.joints.as_ref()
     }
 
-    /// The separation monitor's verdict for the whole arm at the measured joints (its closest
-    /// point's speed from the commanded velocity through the joint map), or without joints for
-    /// the commanded point ([`SsmConfig::evaluate_robot`]).
-    fn monitor(
-        &self,
-        obstacle: Option<&ObstacleIn>,
-        joints: Option<&[f64; 7]>,
-    ) -> Option<SsmVerdict> {
-        let h = obstacle.and_then(|o| o.hand)?;
-        if !self.cfg.ssm.enabled || !h.iter().all(|v| v.is_finite()) {
-            return None;
-        }
-        let dq = self.joints.as_ref().map(|m| m.joint_rates(&self.motion.v));
-        Some(self.cfg.ssm.evaluate_robot(
-            &h,
-            &panda::arm::ArmModel::with(self.cfg.tool),
-            joints,
-            dq.as_ref(),
-            &self.motion.p,
-            &self.motion.v,
-        ))
+    /// The separation monitor's verdict for the whole arm (`arm`, at the measured joints; its
+    /// closest point's speed from the commanded velocity through the joint map), or without
+    /// joints for the commanded point with the flange's capsule.
+    fn monitor(&self, hand: Option<&Vector3<f64>>, arm: Option<&ArmPose>) -> Option<SsmVerdict> {
+        let h = hand.filter(|_| self.cfg.ssm.enabled)?;
+        let (p, v) = (&self.motion.p, &self.motion.v);
+        Some(match arm {
+            Some(a) => {
+                let dq = self.joints.as_ref().map(|m| m.joint_rates(v));
+                self.cfg.ssm.evaluate_arm(h, a, dq.as_ref(), v)
+            }
+            None => {
+                let r = ArmModel::with(self.cfg.tool).flange_radius();
+                self.cfg.ssm.evaluate_sphere(h, p, v, r)
+            }
+        })
     }
 
     /// The guard's direction: with a hand inside `guard_m` of the flange (or, where the joints
@@ -299,19 +295,14 @@ impl Bridge {
     /// the arm's nearest point towards it. The command's component along it is braked away.
     fn no_approach(
         &self,
-        obstacle: Option<&ObstacleIn>,
-        joints: Option<&[f64; 7]>,
+        hand: Option<&Vector3<f64>>,
+        arm: Option<&ArmPose>,
     ) -> Option<Vector3<f64>> {
-        let h = obstacle
-            .and_then(|o| o.hand)
-            .filter(|h| h.iter().all(|v| v.is_finite()))?;
-        let q = joints.filter(|q| q.iter().all(|v| v.is_finite()));
-        if let (Some(q), Some(map)) = (q, self.joints.as_ref()) {
-            let model = panda::arm::ArmModel::with(self.cfg.tool);
-            let arm = model.place(&panda::kinematics::Joints::from_row_slice(q));
-            let c = arm.closest(&h, self.cfg.ssm.hand_radius_m);
-            let threshold = self.cfg.guard_m - self.cfg.ssm.hand_radius_m - arm.radius[4];
-            if c.gap >= threshold {
+        let h = hand?;
+        if let (Some(arm), Some(map)) = (arm, self.joints.as_ref()) {
+            let hand_r = self.cfg.ssm.hand_radius_m;
+            let c = arm.closest(h, hand_r);
+            if c.gap >= self.cfg.guard_m - hand_r - arm.radius[FLANGE_CAPSULE] {
                 return None;
             }
             // n · v_closest is linear in the flange velocity: its gradient, axis by axis.
@@ -389,7 +380,18 @@ impl Bridge {
             self.counters.no_joint_map += 1;
         }
         self.joints = map;
-        let ssm = self.monitor(obstacle, joints);
+        // The hand and, where one is tracked and the joints are known, the arm placed once for
+        // the monitor and the guard.
+        let hand = obstacle
+            .and_then(|o| o.hand)
+            .filter(|h| h.iter().all(|v| v.is_finite()));
+        let arm = hand
+            .and(joints)
+            .filter(|q| q.iter().all(|v| v.is_finite()))
+            .map(|q| {
+                ArmModel::with(self.cfg.tool).place(&panda::kinematics::Joints::from_row_slice(q))
+            });
+        let ssm = self.monitor(hand.as_ref(), arm.as_ref());
         let mode = if stale_sp {
             Mode::StaleSetpoint
         } else if stale_obs {
@@ -413,7 +415,7 @@ impl Bridge {
             _ => Target::Stop,
         };
         let scale = ssm.map_or(1.0, |v| v.speed_scale);
-        let no_approach = self.no_approach(obstacle, joints);
+        let no_approach = self.no_approach(hand.as_ref(), arm.as_ref());
         if no_approach.is_some() {
             self.counters.guarded += 1;
         }

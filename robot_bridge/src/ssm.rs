@@ -59,7 +59,7 @@ impl Default for SsmConfig {
             robot_uncertainty_m: 0.005,
             hand_speed_near: 2.0,
             hand_speed_far: 1.6,
-            hand_radius_m: 0.04,
+            hand_radius_m: panda::arm::HAND_RADIUS_M,
         }
     }
 }
@@ -105,6 +105,18 @@ impl SsmConfig {
 
     /// Evaluate for a hand at `hand` and a point robot at `p` moving at `v`.
     pub fn evaluate(&self, hand: &Vector3<f64>, p: &Vector3<f64>, v: &Vector3<f64>) -> SsmVerdict {
+        self.evaluate_sphere(hand, p, v, 0.0)
+    }
+
+    /// Evaluate for a hand (its sphere) and a robot that is a sphere of `radius` at `p` moving at
+    /// `v`: the whole arm's rule when only the flange is known (`radius` its capsule's).
+    pub fn evaluate_sphere(
+        &self,
+        hand: &Vector3<f64>,
+        p: &Vector3<f64>,
+        v: &Vector3<f64>,
+        radius: f64,
+    ) -> SsmVerdict {
         let e = hand - p;
         let d = e.norm();
         let towards = if d > 1e-9 {
@@ -112,7 +124,12 @@ impl SsmConfig {
         } else {
             v.norm()
         };
-        self.verdict(d, towards)
+        let bodies = if radius > 0.0 {
+            radius + self.hand_radius_m
+        } else {
+            0.0
+        };
+        self.verdict((d - bodies).max(0.0), towards)
     }
 
     /// Evaluate for a hand at `hand` and the whole arm: the gap between the hand's sphere and
@@ -137,8 +154,8 @@ impl SsmConfig {
         self.verdict(c.gap.max(0.0), towards)
     }
 
-    /// Evaluate for a hand at `hand` and the robot (`model`, with its tool): the whole arm at joints `q` (the closest
-    /// point's speed from the joint rates `dq`, or from the flange's velocity `v` through the
+    /// Evaluate for a hand at `hand` and the robot (`model`, with its tool): the whole arm at
+    /// joints `q` (the closest point's speed from the joint rates `dq`, or from the flange's velocity `v` through the
     /// elbow-held rates at `q`), or without joints the flange at `p` moving at `v` with its
     /// capsule and the hand's sphere taken off the distance.
     pub fn evaluate_robot(
@@ -160,17 +177,7 @@ impl SsmConfig {
                 });
                 self.evaluate_arm(hand, &model.place(&q), rates.as_ref(), v)
             }
-            None => {
-                let e = hand - p;
-                let d = e.norm();
-                let towards = if d > 1e-9 {
-                    v.dot(&(e / d)).max(0.0)
-                } else {
-                    v.norm()
-                };
-                let bodies = self.hand_radius_m + model.capsules[4].radius;
-                self.verdict((d - bodies).max(0.0), towards)
-            }
+            None => self.evaluate_sphere(hand, p, v, model.flange_radius()),
         }
     }
 

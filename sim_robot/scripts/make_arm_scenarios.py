@@ -14,20 +14,7 @@ trace.csv's q1..q7) with the capsules of `panda::arm`.
 import sys
 from pathlib import Path
 
-TASK = """[task]
-control_points = [
-    [0.40, -0.30, 0.30],
-    [0.50, -0.25, 0.30],
-    [0.55, -0.12, 0.30],
-    [0.55, 0.00, 0.30],
-    [0.55, 0.12, 0.30],
-    [0.50, 0.25, 0.30],
-    [0.40, 0.30, 0.30],
-]
-pass_time_s = 5.0
-passes = 4
-time_law = "min-jerk"
-"""
+from make_hard_scenarios import TASK  # the default task, shared with the harder half
 
 # name, description, seed, [t, x, y, z] waypoints (base frame), tremor amplitude (m)
 SCENARIOS = [

@@ -37,7 +37,7 @@ pub const HYSTERESIS_M: f64 = 0.05;
 /// Safety distance, hand to flange (m).
 pub const SAFETY_M: f64 = 0.10;
 /// Radius of the hand's sphere for the whole-arm distance (m).
-pub const HAND_RADIUS_M: f64 = 0.04;
+pub use panda::arm::HAND_RADIUS_M;
 /// Engagement distance of the whole arm: the gap between the hand's sphere and the capsules (m).
 pub const ARM_ENGAGEMENT_M: f64 = 0.20;
 /// Safety distance of the whole arm (gap, m): the flange's 0.10 m less the hand's and the
@@ -447,7 +447,7 @@ impl MetricsBuilder {
             // Without joints the flange stands for the arm (its capsule and the hand's sphere).
             None => self
                 .arm
-                .observe(d - HAND_RADIUS_M - self.model.capsules[4].radius, approach),
+                .observe(d - HAND_RADIUS_M - self.model.flange_radius(), approach),
         }
     }
 

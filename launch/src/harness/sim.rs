@@ -136,15 +136,13 @@ pub fn passed(sc: &Scenario, hand_left: f64, m: &RunMetrics, done_at: Option<f64
 pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> {
     let wall = std::time::Instant::now();
     let dt = 1e-3;
-    let planner_cfg = nodes::planner::planner_config(&sc.planner, opts.xi)?;
     let seed = opts.seed.unwrap_or(sc.seed);
     let hand = sc.hand_trajectory(base_dir).map_err(anyhow::Error::msg)?;
     let mut camera = SimCamera::with_source(sc.camera, &sc.vision, seed)
         .map_err(anyhow::Error::msg)
         .context("camera")?;
     let mut tracker = Tracker::new(sc.perception.clone())?;
-    let mut planner = Planner::new(planner_cfg, sc.task.clone())?;
-    planner.set_arm_model(sc.robot.arm());
+    let planner = nodes::planner::planner_for(sc, opts.xi)?;
     // The robot starts at rest on the task's first point (flange pointing down, as in the ready
     // pose), the joints found by inverse kinematics from the ready pose.
     let first = planner.last().position;
