@@ -272,7 +272,8 @@ impl Bridge {
     }
 
     /// The separation monitor's verdict for the whole arm (`arm`, at the measured joints; its
-    /// closest point's speed from the commanded velocity through the joint map), or without
+    /// closest point's speed from the commanded velocity through the joint map, or the
+    /// commanded velocity itself when there is no map, `joint_aware = false`), or without
     /// joints for the commanded point with the flange's capsule.
     fn monitor(&self, hand: Option<&Vector3<f64>>, arm: Option<&ArmPose>) -> Option<SsmVerdict> {
         let h = hand.filter(|_| self.cfg.ssm.enabled)?;
