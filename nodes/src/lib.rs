@@ -18,6 +18,8 @@
 pub mod backends;
 pub mod camera_input;
 pub mod common;
+#[cfg(feature = "franka")]
+pub mod fake_panda;
 pub mod ownership;
 pub mod perception;
 pub mod planner;

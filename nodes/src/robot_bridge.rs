@@ -1,7 +1,7 @@
 //! `hrc node robot_bridge`: the 1 kHz loop (`docs/design.md` §5), ros2_control style: read
 //! the newest setpoint and obstacle estimate, run the bridge stage
 //! ([`crate::stages::bridge`]: filter, limits, watchdog, separation monitor, backend write),
-//! publish the measured state with the cycle's timing. Paced by an absolute deadline: sleep
+//! publish the measured state with the cycle's timing. Paced by an absolute deadline (by the robot's own states with the real one): sleep
 //! (iceoryx2 `node.wait`, which also ends the loop on SIGINT/SIGTERM) until `spin_us` before
 //! it, then spin. The backends are in [`crate::backends`].
 
@@ -27,8 +27,11 @@ use crate::wire;
 pub struct BridgeNodeConfig {
     /// Backend.
     pub backend: BackendKind,
-    /// Robot address (franka backend).
+    /// Robot address (franka backend): `host` or `host:port` (the fake Panda's port).
     pub robot_ip: String,
+    /// Require a real-time kernel for the franka backend (libfranka's rule); `false` runs on
+    /// any kernel (against the fake Panda, never next to a person).
+    pub franka_realtime: bool,
     /// Spin this long before each deadline instead of sleeping (µs).
     pub spin_us: u64,
     /// How long to wait for the robot's first state at start-up (s).
@@ -44,6 +47,7 @@ impl Default for BridgeNodeConfig {
         Self {
             backend: BackendKind::Sim,
             robot_ip: "172.16.0.2".into(),
+            franka_realtime: true,
             spin_us: 200,
             connect_timeout_s: 10.0,
             bridge: BridgeConfig::default(),
@@ -143,6 +147,8 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
         BackendKind::Franka => AnyBackend::Franka(Box::new(
             robot_bridge::franka::FrankaBackend::connect(robot_bridge::franka::FrankaConfig {
                 address: cfg.robot_ip.clone(),
+                enforce_realtime: cfg.franka_realtime,
+                connect_timeout: Duration::from_secs_f64(cfg.connect_timeout_s),
                 ..Default::default()
             })?,
         )),
@@ -175,13 +181,23 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
     let mut last_obstacle: Option<ObstacleIn> = None;
     let mut overruns = 0u64;
     let spin = cfg.spin_us * 1000;
+    // The real robot is the clock: its next state paces the loop (the backend's write waits
+    // for it), and a timer of our own would only make the bridge miss states.
+    let paced = backend.get().paced_by_robot();
     loop {
         let now = now_ns();
-        if deadline > now + spin && !ipc.wait(Duration::from_nanos(deadline - now - spin)) {
-            break;
-        }
-        while now_ns() < deadline {
-            std::hint::spin_loop();
+        if paced {
+            if !ipc.wait(Duration::ZERO) {
+                break;
+            }
+            deadline = now + PERIOD;
+        } else {
+            if deadline > now + spin && !ipc.wait(Duration::from_nanos(deadline - now - spin)) {
+                break;
+            }
+            while now_ns() < deadline {
+                std::hint::spin_loop();
+            }
         }
         let t_start = now_ns();
         // read

@@ -38,4 +38,11 @@ pub trait Backend {
     fn write(&mut self, o_t_ee: &[f64; 16]) -> Result<Measured, BackendError>;
     /// Clear an error so that a new motion can start.
     fn recover(&mut self) -> Result<(), BackendError>;
+    /// The robot's cycle counter is the bridge's clock: each cycle advances by the robot's
+    /// time since the last state (a state the bridge missed is not a missed step of the
+    /// motion, a late one not an extra step). A backend stepped once per command (the
+    /// simulations) keeps the fixed 1 ms.
+    fn paced_by_robot(&self) -> bool {
+        false
+    }
 }

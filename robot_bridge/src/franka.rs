@@ -14,16 +14,24 @@
 //! overran) it repeats the last one, as libfranka does for a lost packet, and counts it. Every
 //! command is checked finite before it is handed to franka-rs (it would refuse NaN anyway). On a
 //! robot error the loop ends; [`FrankaBackend::recover`] runs franka's automatic error recovery
-//! and starts a new loop from the current pose. Tested only to build here: it needs a robot.
+//! and starts a new loop from the current pose.
+//!
+//! The connection speaks FCI version 5, the Franka Emika Panda's (libfranka 0.9): a robot that
+//! answers with another version is refused with both numbers named, and a robot that accepts
+//! the connection but never answers is given up after `connect_timeout`. A state that comes
+//! late (the robot's network stalled) leaves the bridge with the last one rather than ending
+//! the motion; only the loop's own end (a reflex, a lost connection) is an error. Tested
+//! against the fake Panda (`sim_robot::fci`) in `nodes/tests/franka_backend.rs`.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::mpsc::{RecvTimeoutError, SyncSender, sync_channel};
+use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use franka::{
-    CartesianPose, ControllerMode, FrankaResult, RealtimeConfig, Robot, RobotMode, RobotState,
+    CartesianPose, ControllerMode, FciVersion, FrankaError, FrankaResult, RealtimeConfig, Robot,
+    RobotMode, RobotOptions, RobotState, VersionPolicy,
 };
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 
@@ -32,7 +40,7 @@ use crate::backend::{Backend, BackendError, Measured};
 /// Connection settings.
 #[derive(Debug, Clone)]
 pub struct FrankaConfig {
-    /// Robot address (FCI).
+    /// Robot address (FCI), `host` or `host:port` (the robot's command port is 1337).
     pub address: String,
     /// Require a real-time kernel (libfranka's default) or run anyway.
     pub enforce_realtime: bool,
@@ -40,6 +48,8 @@ pub struct FrankaConfig {
     pub command_wait_us: u64,
     /// Cut-off of franka's own low-pass filter on the command (Hz).
     pub cutoff_hz: f64,
+    /// How long to wait for the robot to answer the connection (its handshake and first state).
+    pub connect_timeout: Duration,
 }
 
 impl Default for FrankaConfig {
@@ -49,6 +59,7 @@ impl Default for FrankaConfig {
             enforce_realtime: true,
             command_wait_us: 600,
             cutoff_hz: franka::lowpass_filter::DEFAULT_CUTOFF_FREQUENCY,
+            connect_timeout: Duration::from_secs(5),
         }
     }
 }
@@ -68,27 +79,176 @@ fn measured(s: &RobotState) -> Measured {
 
 type LoopResult = (Robot, FrankaResult<()>);
 
+/// The newest state, from the control loop to the bridge: a new one replaces one the bridge
+/// has not taken yet, so the bridge always works on the robot's latest state.
+#[derive(Debug, Default)]
+struct Mailbox {
+    slot: Mutex<(Option<Measured>, bool)>,
+    ready: Condvar,
+}
+
+impl Mailbox {
+    /// Leave `m` for the bridge; false once the bridge has gone.
+    fn put(&self, m: Measured) -> bool {
+        let Ok(mut slot) = self.slot.lock() else {
+            return false;
+        };
+        if slot.1 {
+            return false;
+        }
+        slot.0 = Some(m);
+        self.ready.notify_one();
+        true
+    }
+
+    /// The newest state within `timeout` (`Ok(None)`: none came); `Err` once closed.
+    fn take(&self, timeout: Duration) -> Result<Option<Measured>, ()> {
+        let slot = self.slot.lock().map_err(|_| ())?;
+        let (mut slot, _) = self
+            .ready
+            .wait_timeout_while(slot, timeout, |s| s.0.is_none() && !s.1)
+            .map_err(|_| ())?;
+        match slot.0.take() {
+            Some(m) => Ok(Some(m)),
+            None if slot.1 => Err(()),
+            None => Ok(None),
+        }
+    }
+
+    /// Either side is done: wake the other.
+    fn close(&self) {
+        if let Ok(mut slot) = self.slot.lock() {
+            slot.1 = true;
+        }
+        self.ready.notify_all();
+    }
+}
+
+/// The bridge's command and the robot cycle of the state it answers.
+#[derive(Debug, Clone, Copy)]
+struct Answer {
+    pose: [f64; 16],
+    cycle: u64,
+}
+
+/// Cycles a late bridge is bridged by extrapolation before the pose is held (a held pose at
+/// speed is a discontinuity the robot stops on: the safe end of a bridge that stopped
+/// answering).
+pub const MAX_EXTRAPOLATED: u32 = 5;
+
+/// The pose stream the control loop sends: the bridge's command when it came in time, else the
+/// last one carried on at its velocity (translation; the orientation held) for at most
+/// [`MAX_EXTRAPOLATED`] cycles, as the robot carries a lost command on — holding the last pose
+/// at speed would be a velocity discontinuity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stream {
+    last: [f64; 16],
+    before: [f64; 16],
+    extrapolated: u32,
+}
+
+impl Stream {
+    /// A stream starting at rest at `pose` (column-major 4×4).
+    pub fn new(pose: [f64; 16]) -> Self {
+        Self {
+            last: pose,
+            before: pose,
+            extrapolated: 0,
+        }
+    }
+
+    /// The last pose sent.
+    pub fn last(&self) -> [f64; 16] {
+        self.last
+    }
+
+    /// The pose for this cycle: `fresh` when the bridge answered in time.
+    pub fn next(&mut self, fresh: Option<[f64; 16]>) -> [f64; 16] {
+        let pose = match fresh {
+            Some(p) => {
+                self.extrapolated = 0;
+                p
+            }
+            None if self.extrapolated < MAX_EXTRAPOLATED => {
+                self.extrapolated += 1;
+                let mut p = self.last;
+                for ((x, l), b) in p[12..15]
+                    .iter_mut()
+                    .zip(&self.last[12..15])
+                    .zip(&self.before[12..15])
+                {
+                    *x = 2.0 * l - b;
+                }
+                p
+            }
+            None => self.last,
+        };
+        self.before = self.last;
+        self.last = pose;
+        pose
+    }
+}
+
 /// The real Panda.
 pub struct FrankaBackend {
     cfg: FrankaConfig,
     robot: Option<Robot>,
     thread: Option<JoinHandle<LoopResult>>,
-    states: Option<Receiver<Measured>>,
-    commands: Option<SyncSender<[f64; 16]>>,
+    states: Option<Arc<Mailbox>>,
+    commands: Option<SyncSender<Answer>>,
     held: Arc<AtomicU64>,
+    late: u64,
     last: Option<Measured>,
 }
 
+/// The FCI version this backend speaks (the Panda's).
+pub const FCI_VERSION: u16 = 5;
+
+/// The connection error in words a person at the robot can act on.
+fn connect_error(address: &str, e: FrankaError) -> BackendError {
+    BackendError::Connection(match e {
+        FrankaError::IncompatibleVersion {
+            server_version,
+            library_version,
+        } => format!(
+            "the robot at {address} speaks FCI protocol version {server_version}; this bridge \
+             speaks version {library_version} (the Franka Emika Panda's, libfranka 0.9). \
+             Version 10 is a Franka Research 3, which this bridge does not drive; on a Panda, \
+             use a system image with FCI version {library_version}"
+        ),
+        other => format!("robot at {address}: {other}"),
+    })
+}
+
 impl FrankaBackend {
-    /// Connect to the robot (no motion yet).
+    /// Connect to the robot (no motion yet). A robot that does not answer within
+    /// `cfg.connect_timeout` is given up (its connection attempt ends when the process does).
     pub fn connect(cfg: FrankaConfig) -> Result<Self, BackendError> {
         let rt = if cfg.enforce_realtime {
             RealtimeConfig::Enforce
         } else {
             RealtimeConfig::Ignore
         };
-        let robot =
-            Robot::new(&cfg.address, rt).map_err(|e| BackendError::Connection(e.to_string()))?;
+        let options = RobotOptions::new(rt).with_version(VersionPolicy::Exact(FciVersion::V5));
+        let (tx, rx) = sync_channel(1);
+        let address = cfg.address.clone();
+        std::thread::Builder::new()
+            .name("franka-connect".into())
+            .spawn(move || {
+                let _ = tx.send(Robot::with_options(&address, options));
+            })
+            .map_err(|e| BackendError::Connection(e.to_string()))?;
+        let robot = match rx.recv_timeout(cfg.connect_timeout) {
+            Ok(r) => r.map_err(|e| connect_error(&cfg.address, e))?,
+            Err(_) => {
+                return Err(BackendError::Connection(format!(
+                    "the robot at {} did not answer within {:.1} s (is FCI activated in Desk, \
+                     and is this the robot's address?)",
+                    cfg.address,
+                    cfg.connect_timeout.as_secs_f64()
+                )));
+            }
+        };
         Ok(Self {
             cfg,
             robot: Some(robot),
@@ -96,6 +256,7 @@ impl FrankaBackend {
             states: None,
             commands: None,
             held: Arc::new(AtomicU64::new(0)),
+            late: 0,
             last: None,
         })
     }
@@ -105,59 +266,73 @@ impl FrankaBackend {
         self.held.load(Ordering::Relaxed)
     }
 
+    /// Cycles in which the robot's state came late and the bridge went on with the last one.
+    pub fn late_states(&self) -> u64 {
+        self.late
+    }
+
     fn start_loop(&mut self) -> Result<(), BackendError> {
         let robot = self
             .robot
             .take()
             .ok_or_else(|| BackendError::Connection("control loop already running".into()))?;
-        let (state_tx, state_rx) = sync_channel::<Measured>(1);
-        let (cmd_tx, cmd_rx) = sync_channel::<[f64; 16]>(1);
+        let mailbox = Arc::new(Mailbox::default());
+        let state_tx = Arc::clone(&mailbox);
+        let (cmd_tx, cmd_rx) = sync_channel::<Answer>(1);
         let wait = Duration::from_micros(self.cfg.command_wait_us);
         let cutoff = self.cfg.cutoff_hz;
         let held = Arc::clone(&self.held);
         let thread = std::thread::Builder::new()
             .name("franka-1khz".into())
             .spawn(move || {
-                let mut last: Option<[f64; 16]> = None;
+                let mut stream: Option<Stream> = None;
                 let result = robot.control_cartesian_pose(
                     |state: &RobotState, _dt: franka::Duration| {
-                        let hold = *last.get_or_insert(state.O_T_EE_c);
-                        // Hand the state over; if the bridge has not taken the previous one, it
-                        // is late and this one is dropped (it will read the next).
-                        let _ = match state_tx.try_send(measured(state)) {
-                            Err(TrySendError::Disconnected(_)) => {
-                                return franka::motion_finished(CartesianPose::new(hold));
+                        let s = stream.get_or_insert_with(|| Stream::new(state.O_T_EE_c));
+                        let m = measured(state);
+                        // Hand the state over (replacing one the bridge has not taken).
+                        if !state_tx.put(m) {
+                            return franka::motion_finished(CartesianPose::new(s.last()));
+                        }
+                        let deadline = Instant::now() + wait;
+                        let fresh = loop {
+                            let left = deadline.saturating_duration_since(Instant::now());
+                            match cmd_rx.recv_timeout(left) {
+                                // An answer to an earlier state came late: that cycle went
+                                // out extrapolated; wait for the answer to this one.
+                                Ok(a) if a.cycle < m.cycle => {}
+                                Ok(a) if a.pose.iter().all(|v| v.is_finite()) => {
+                                    break Some(a.pose);
+                                }
+                                Ok(_) | Err(RecvTimeoutError::Timeout) => break None,
+                                Err(RecvTimeoutError::Disconnected) => {
+                                    return franka::motion_finished(CartesianPose::new(s.last()));
+                                }
                             }
-                            other => other,
                         };
-                        let cmd = match cmd_rx.recv_timeout(wait) {
-                            Ok(c) if c.iter().all(|v| v.is_finite()) => c,
-                            Ok(_) | Err(RecvTimeoutError::Timeout) => {
-                                held.fetch_add(1, Ordering::Relaxed);
-                                hold
-                            }
-                            Err(RecvTimeoutError::Disconnected) => {
-                                return franka::motion_finished(CartesianPose::new(hold));
-                            }
-                        };
-                        last = Some(cmd);
-                        CartesianPose::new(cmd)
+                        if fresh.is_none() {
+                            held.fetch_add(1, Ordering::Relaxed);
+                        }
+                        CartesianPose::new(s.next(fresh))
                     },
                     ControllerMode::CartesianImpedance,
                     false,
                     cutoff,
                 );
+                state_tx.close();
                 (robot, result)
             })
             .map_err(|e| BackendError::Connection(e.to_string()))?;
         self.thread = Some(thread);
-        self.states = Some(state_rx);
+        self.states = Some(mailbox);
         self.commands = Some(cmd_tx);
         Ok(())
     }
 
     fn loop_error(&mut self) -> BackendError {
-        self.states = None;
+        if let Some(m) = self.states.take() {
+            m.close();
+        }
         self.commands = None;
         match self.thread.take().map(JoinHandle::join) {
             Some(Ok((robot, result))) => {
@@ -177,17 +352,41 @@ impl FrankaBackend {
             .states
             .as_ref()
             .ok_or_else(|| BackendError::Connection("no control loop".into()))?;
-        match rx.recv_timeout(timeout) {
-            Ok(m) => {
+        match rx.take(timeout) {
+            Ok(Some(m)) => {
                 self.last = Some(m);
                 Ok(m)
             }
-            Err(_) => Err(self.loop_error()),
+            // Late, the loop still running: go on with the last state.
+            Ok(None) if self.thread.as_ref().is_some_and(|t| !t.is_finished()) => {
+                self.late += 1;
+                self.last
+                    .ok_or_else(|| BackendError::Connection("no state from the robot yet".into()))
+            }
+            Ok(None) | Err(()) => Err(self.loop_error()),
+        }
+    }
+}
+
+impl Drop for FrankaBackend {
+    /// End a running motion (the loop sees its channels close and finishes at the last
+    /// command) before the connection closes.
+    fn drop(&mut self) {
+        if let Some(m) = self.states.take() {
+            m.close();
+        }
+        self.commands = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
         }
     }
 }
 
 impl Backend for FrankaBackend {
+    fn paced_by_robot(&self) -> bool {
+        true
+    }
+
     fn read(&mut self) -> Result<Measured, BackendError> {
         if self.thread.is_none()
             && let Some(robot) = &self.robot
@@ -227,7 +426,11 @@ impl Backend for FrankaBackend {
             .commands
             .as_ref()
             .ok_or_else(|| BackendError::Connection("no control loop".into()))?;
-        if tx.try_send(*o_t_ee).is_err() && self.thread.as_ref().is_some_and(|t| t.is_finished()) {
+        let answer = Answer {
+            pose: *o_t_ee,
+            cycle: self.last.map_or(0, |m| m.cycle),
+        };
+        if tx.try_send(answer).is_err() && self.thread.as_ref().is_some_and(|t| t.is_finished()) {
             return Err(self.loop_error());
         }
         self.next_state(Duration::from_millis(5))
@@ -246,5 +449,42 @@ impl Backend for FrankaBackend {
             .map_err(|e| BackendError::Connection(e.to_string()))?;
         self.last = None;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64) -> [f64; 16] {
+        let mut m = [0.0; 16];
+        for i in [0, 5, 10, 15] {
+            m[i] = 1.0;
+        }
+        m[12] = x;
+        m
+    }
+
+    #[test]
+    fn a_late_command_is_carried_on_at_its_velocity_then_held() {
+        let mut s = Stream::new(at(0.0));
+        assert_eq!(s.next(Some(at(1e-4))), at(1e-4));
+        assert_eq!(s.next(Some(at(2e-4))), at(2e-4));
+        // Late: the motion goes on at 0.1 m/s, not a stop in one cycle.
+        for k in 1..=MAX_EXTRAPOLATED {
+            let p = s.next(None);
+            assert!(
+                (p[12] - (2e-4 + f64::from(k) * 1e-4)).abs() < 1e-15,
+                "{k}: {}",
+                p[12]
+            );
+        }
+        // The bridge stays silent: held, the robot's own checks stop it.
+        let held = s.last();
+        assert_eq!(s.next(None), held);
+        assert_eq!(s.next(None), held);
+        // It answers again: its pose, and extrapolation is possible again.
+        assert_eq!(s.next(Some(at(1e-3))), at(1e-3));
+        assert!((s.next(None)[12] - (2e-3 - held[12])).abs() < 1e-15);
     }
 }

@@ -230,6 +230,12 @@ impl SimPanda {
         self.state.motion_running = false;
     }
 
+    /// A reflex raised by the robot itself (a collision, a safety function): the motion aborts
+    /// with `e` as if one of the checks had failed, the arm at rest where it is.
+    pub fn raise(&mut self, e: PandaError) {
+        let _ = self.abort(e);
+    }
+
     fn abort(&mut self, e: PandaError) -> Result<&PandaState, PandaError> {
         self.state.last_error = Some(e);
         self.state.motion_running = false;

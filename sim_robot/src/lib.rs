@@ -7,6 +7,8 @@
 pub mod backend;
 pub mod camera;
 pub mod controller;
+#[cfg(feature = "fci")]
+pub mod fci;
 pub mod imaging;
 pub mod operator;
 pub mod rng;

@@ -33,6 +33,21 @@ pub enum NodeKind {
         #[arg(long, value_enum)]
         backend: Option<BackendKind>,
     },
+    /// A fake Panda on the robot's network protocol, the simulated arm behind it, for trying
+    /// `robot_bridge --backend franka` without a robot (built with `--features franka`).
+    #[cfg(feature = "franka")]
+    #[command(name = "fake_panda")]
+    FakePanda {
+        #[command(flatten)]
+        common: Common,
+        /// Address of its command port (the robot's is port 1337).
+        #[arg(long, default_value = "127.0.0.1:1337")]
+        listen: std::net::SocketAddr,
+        /// The protocol version it announces (5, the Panda's; another tries the bridge's
+        /// refusal).
+        #[arg(long, default_value_t = sim_robot::fci::PANDA_FCI_VERSION)]
+        fci_version: u16,
+    },
 }
 
 /// Run the process until it ends or a termination signal arrives.
@@ -43,6 +58,8 @@ pub fn run(which: NodeKind) -> Result<()> {
         NodeKind::Perception { common } => ("perception", common),
         NodeKind::Planner { common } => ("planner", common),
         NodeKind::RobotBridge { common, .. } => ("robot_bridge", common),
+        #[cfg(feature = "franka")]
+        NodeKind::FakePanda { common, .. } => ("fake_panda", common),
     };
     let _role = nodes::ownership::claim(&common.prefix, role)?;
     nodes::common::follow_supervisor()?;
@@ -51,5 +68,11 @@ pub fn run(which: NodeKind) -> Result<()> {
         NodeKind::Perception { common } => nodes::perception::run(&common),
         NodeKind::Planner { common } => nodes::planner::run(&common),
         NodeKind::RobotBridge { common, backend } => nodes::robot_bridge::run(&common, backend),
+        #[cfg(feature = "franka")]
+        NodeKind::FakePanda {
+            common,
+            listen,
+            fci_version,
+        } => nodes::fake_panda::run(&common, listen, fci_version),
     }
 }

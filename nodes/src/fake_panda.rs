@@ -1,0 +1,56 @@
+//! `hrc node fake_panda`: the fake Panda on the robot's network protocol
+//! ([`sim_robot::fci`]), resting at the scenario's first setpoint, so that
+//! `hrc node robot_bridge --backend franka` can be tried without an arm. Serves until a
+//! termination signal arrives; logs connections, reflexes and recoveries as they happen.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use msgs::ipc::Ipc;
+use sim_robot::PandaConfig;
+use sim_robot::fci::{FakePanda, FakePandaConfig};
+
+use crate::common::Common;
+
+/// Serve on `listen`, announcing protocol `version`.
+pub fn run(common: &Common, listen: SocketAddr, version: u16) -> Result<()> {
+    let (sc, _) = common.scenario()?;
+    let first = crate::planner::planner_for(&sc, None)?.last().position;
+    let mut cfg = FakePandaConfig::new(listen, PandaConfig::resting_at(&first)?);
+    cfg.version = version;
+    let fake = FakePanda::start(cfg).with_context(|| format!("listening on {listen}"))?;
+    tracing::info!(
+        address = %fake.addr(),
+        version,
+        "fake Panda up: set robot_ip = \"{}\" and franka_realtime = false in the bridge's config",
+        fake.addr()
+    );
+    // The iceoryx2 node only for its signal handling (SIGINT/SIGTERM end the wait).
+    let ipc = Ipc::new("fake_panda", &common.prefix)?;
+    let mut seen = (0, 0, 0);
+    while ipc.wait(Duration::from_millis(100)) {
+        let s = fake.snapshot();
+        if s.connections > seen.0 {
+            tracing::info!(connections = s.connections, "a client connected");
+        }
+        if s.reflexes.len() > seen.1 {
+            tracing::warn!(reflex = %s.reflexes[s.reflexes.len() - 1], "motion aborted");
+        }
+        if s.recoveries > seen.2 {
+            tracing::info!(recoveries = s.recoveries, "error recovered");
+        }
+        seen = (s.connections, s.reflexes.len(), s.recoveries);
+    }
+    let s = fake.snapshot();
+    tracing::info!(
+        motions = s.motions,
+        commands = s.commands,
+        missed = s.missed,
+        late = s.late,
+        reflexes = s.reflexes.len(),
+        "fake Panda stopped"
+    );
+    fake.stop();
+    Ok(())
+}
