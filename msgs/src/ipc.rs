@@ -133,6 +133,7 @@ impl Ipc {
 
     /// Wait `d`; `false` once SIGINT or SIGTERM arrived.
     pub fn wait(&self, d: Duration) -> bool {
+        crate::health::beat();
         match self.node.wait(d) {
             Ok(()) => true,
             // A signal cut the sleep short (SIGCONT after a stall, SIGCHLD, ...): not a request

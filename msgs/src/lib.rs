@@ -11,6 +11,7 @@
 
 pub mod clock;
 pub mod frames;
+pub mod health;
 pub mod ipc;
 pub mod rt;
 pub mod topics;

@@ -96,12 +96,15 @@ pub fn drive(
 ) -> Result<WaitSetRunResult> {
     loop {
         let mut failure = None;
-        let r = waitset.wait_and_process(|id| match step(id.has_event_from(guard)) {
-            Ok(true) => CallbackProgression::Continue,
-            Ok(false) => CallbackProgression::Stop,
-            Err(e) => {
-                failure = Some(e);
-                CallbackProgression::Stop
+        let r = waitset.wait_and_process(|id| {
+            msgs::health::beat();
+            match step(id.has_event_from(guard)) {
+                Ok(true) => CallbackProgression::Continue,
+                Ok(false) => CallbackProgression::Stop,
+                Err(e) => {
+                    failure = Some(e);
+                    CallbackProgression::Stop
+                }
             }
         });
         if let Some(e) = failure {

@@ -28,6 +28,7 @@ pub fn run(common: &Common, listen: SocketAddr, version: u16) -> Result<()> {
     );
     // The iceoryx2 node only for its signal handling (SIGINT/SIGTERM end the wait).
     let ipc = Ipc::new("fake_panda", &common.prefix)?;
+    msgs::health::ready("fake Panda up");
     let mut seen = (0, 0, 0);
     while ipc.wait(Duration::from_millis(100)) {
         let s = fake.snapshot();

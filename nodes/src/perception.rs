@@ -118,6 +118,7 @@ pub fn run(common: &Common) -> Result<()> {
         last_pub: 0,
     };
     tracing::info!(?input, "perception up");
+    msgs::health::ready("perception up");
     let waitset = WaitSetBuilder::new().create::<Svc>().context("WaitSet")?;
     let _tick = waitset
         .attach_interval(Duration::from_secs_f64(cfg.period_s))

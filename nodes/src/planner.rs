@@ -231,6 +231,7 @@ pub fn run(common: &Common) -> Result<()> {
         .context("attaching the interval")?;
     let mut was_cautious = false;
     tracing::info!(controller = ?cfg.controller, "planner up");
+    msgs::health::ready("planner up");
     let step = |woke_on_obstacle: bool| -> Result<bool> {
         if woke_on_obstacle {
             obstacles.clear_events();

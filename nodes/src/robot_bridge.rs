@@ -36,6 +36,11 @@ pub struct BridgeNodeConfig {
     pub spin_us: u64,
     /// How long to wait for the robot's first state at start-up (s).
     pub connect_timeout_s: f64,
+    /// Robot errors recovered automatically within `recovery_window_s`; one more and the
+    /// process exits with the error (a robot that keeps stopping needs a person).
+    pub max_recoveries: u32,
+    /// The window of `max_recoveries` (s).
+    pub recovery_window_s: f64,
     /// The bridge itself (filter, limits, watchdog, workspace, separation monitor).
     pub bridge: BridgeConfig,
     /// Real-time settings.
@@ -50,6 +55,8 @@ impl Default for BridgeNodeConfig {
             franka_realtime: true,
             spin_us: 200,
             connect_timeout_s: 10.0,
+            max_recoveries: 5,
+            recovery_window_s: 60.0,
             bridge: BridgeConfig::default(),
             rt: Default::default(),
         }
@@ -72,7 +79,41 @@ impl BridgeNodeConfig {
             "connect_timeout_s must be in (0, 600] s, got {}",
             self.connect_timeout_s
         );
+        anyhow::ensure!(
+            self.recovery_window_s.is_finite() && self.recovery_window_s > 0.0,
+            "recovery_window_s must be positive, got {}",
+            self.recovery_window_s
+        );
         Ok(())
+    }
+}
+
+/// How many robot errors the bridge recovers by itself: at most `max` within a sliding
+/// `window_s`.
+#[derive(Debug, Clone)]
+pub struct RecoveryBudget {
+    max: u32,
+    window_s: f64,
+    times: std::collections::VecDeque<f64>,
+}
+
+impl RecoveryBudget {
+    /// At most `max` recoveries within `window_s`.
+    pub fn new(max: u32, window_s: f64) -> Self {
+        Self {
+            max,
+            window_s,
+            times: std::collections::VecDeque::with_capacity(max as usize + 1),
+        }
+    }
+
+    /// A robot error at `t` (s) was recovered; false once that is one too many.
+    pub fn spend(&mut self, t: f64) -> bool {
+        while self.times.front().is_some_and(|&t0| t - t0 > self.window_s) {
+            self.times.pop_front();
+        }
+        self.times.push_back(t);
+        self.times.len() <= self.max as usize
     }
 }
 
@@ -175,6 +216,7 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
     };
     let mut stage = BridgeStage::new(cfg.bridge, start).map_err(anyhow::Error::msg)?;
     tracing::info!(backend = ?cfg.backend, "bridge up at 1 kHz");
+    msgs::health::ready("bridge up at 1 kHz");
     const PERIOD: u64 = 1_000_000;
     let mut deadline = now_ns() + PERIOD;
     let mut sp_header = Header::new(0);
@@ -184,6 +226,7 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
     // The real robot is the clock: its next state paces the loop (the backend's write waits
     // for it), and a timer of our own would only make the bridge miss states.
     let paced = backend.get().paced_by_robot();
+    let mut budget = RecoveryBudget::new(cfg.max_recoveries, cfg.recovery_window_s);
     loop {
         let now = now_ns();
         if paced {
@@ -224,6 +267,14 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
             backend.get(),
         )?;
         if let Some(e) = &c.robot_error {
+            if !budget.spend(ns_to_s(t_start)) {
+                tracing::error!("backend: {e}; not recovering again");
+                bail!(
+                    "the robot stopped {} times within {} s (last: {e}); not recovering again",
+                    cfg.max_recoveries + 1,
+                    cfg.recovery_window_s
+                );
+            }
             tracing::warn!("backend: {e}; recovered");
         }
         header.stamp(Stage::BridgeOut, now_ns());
@@ -269,4 +320,24 @@ fn controlled_stop(
         std::thread::sleep(Duration::from_millis(1));
     }
     false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recoveries_are_budgeted_in_a_sliding_window() {
+        let mut b = RecoveryBudget::new(2, 10.0);
+        assert!(b.spend(0.0));
+        assert!(b.spend(5.0));
+        assert!(!b.spend(9.0), "a third within 10 s");
+        let mut b = RecoveryBudget::new(2, 10.0);
+        assert!(b.spend(0.0) && b.spend(5.0));
+        assert!(b.spend(10.5), "the first one has left the window");
+        assert!(
+            !RecoveryBudget::new(0, 1.0).spend(0.0),
+            "max 0: never recover"
+        );
+    }
 }

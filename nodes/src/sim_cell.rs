@@ -125,6 +125,7 @@ pub fn run(common: &Common) -> Result<()> {
         scenario = sc.name,
         "simulated cell up, waiting for the bridge"
     );
+    msgs::health::ready("simulated cell up");
     let step = |woke_on_command: bool| -> Result<bool> {
         let now = now_ns();
         if woke_on_command {

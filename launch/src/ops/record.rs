@@ -498,6 +498,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
         }
         Ok(())
     }
+    msgs::health::ready("recording");
     let mut running = true;
     while running {
         running = ipc.wait(Duration::from_millis(2))
