@@ -137,13 +137,14 @@ struct Answer {
 pub const MAX_EXTRAPOLATED: u32 = 5;
 
 /// The pose stream the control loop sends: the bridge's command when it came in time, else the
-/// last one carried on at its velocity (translation; the orientation held) for at most
-/// [`MAX_EXTRAPOLATED`] cycles, as the robot carries a lost command on — holding the last pose
-/// at speed would be a velocity discontinuity.
+/// last ones carried on at their velocity and acceleration (translation; the orientation held)
+/// for at most [`MAX_EXTRAPOLATED`] cycles, as the robot carries a lost command on — holding the
+/// last pose at speed, or dropping the acceleration while the arm accelerates, would be a
+/// discontinuity the robot stops on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stream {
-    last: [f64; 16],
-    before: [f64; 16],
+    /// The last three poses sent, newest first.
+    sent: [[f64; 16]; 3],
     extrapolated: u32,
 }
 
@@ -151,19 +152,19 @@ impl Stream {
     /// A stream starting at rest at `pose` (column-major 4×4).
     pub fn new(pose: [f64; 16]) -> Self {
         Self {
-            last: pose,
-            before: pose,
+            sent: [pose; 3],
             extrapolated: 0,
         }
     }
 
     /// The last pose sent.
     pub fn last(&self) -> [f64; 16] {
-        self.last
+        self.sent[0]
     }
 
     /// The pose for this cycle: `fresh` when the bridge answered in time.
     pub fn next(&mut self, fresh: Option<[f64; 16]>) -> [f64; 16] {
+        let [a, b, c] = self.sent;
         let pose = match fresh {
             Some(p) => {
                 self.extrapolated = 0;
@@ -171,20 +172,15 @@ impl Stream {
             }
             None if self.extrapolated < MAX_EXTRAPOLATED => {
                 self.extrapolated += 1;
-                let mut p = self.last;
-                for ((x, l), b) in p[12..15]
-                    .iter_mut()
-                    .zip(&self.last[12..15])
-                    .zip(&self.before[12..15])
-                {
-                    *x = 2.0 * l - b;
+                let mut p = a;
+                for (i, x) in p.iter_mut().enumerate().skip(12).take(3) {
+                    *x = 3.0 * a[i] - 3.0 * b[i] + c[i];
                 }
                 p
             }
-            None => self.last,
+            None => a,
         };
-        self.before = self.last;
-        self.last = pose;
+        self.sent = [pose, a, b];
         pose
     }
 }
@@ -466,18 +462,18 @@ mod tests {
     }
 
     #[test]
-    fn a_late_command_is_carried_on_at_its_velocity_then_held() {
+    fn a_late_command_is_carried_on_at_its_velocity_and_acceleration_then_held() {
+        // x = t² / 2 (1 m/s² from rest), one pose per millisecond.
+        let x = |k: f64| 0.5 * (k * 1e-3) * (k * 1e-3);
         let mut s = Stream::new(at(0.0));
-        assert_eq!(s.next(Some(at(1e-4))), at(1e-4));
-        assert_eq!(s.next(Some(at(2e-4))), at(2e-4));
-        // Late: the motion goes on at 0.1 m/s, not a stop in one cycle.
+        for k in 1..=3 {
+            assert_eq!(s.next(Some(at(x(f64::from(k))))), at(x(f64::from(k))));
+        }
+        // Late: the motion goes on accelerating, not a stop or a jerk in one cycle.
         for k in 1..=MAX_EXTRAPOLATED {
             let p = s.next(None);
-            assert!(
-                (p[12] - (2e-4 + f64::from(k) * 1e-4)).abs() < 1e-15,
-                "{k}: {}",
-                p[12]
-            );
+            let want = x(f64::from(3 + k));
+            assert!((p[12] - want).abs() < 1e-15, "{k}: {} vs {want}", p[12]);
         }
         // The bridge stays silent: held, the robot's own checks stop it.
         let held = s.last();
@@ -485,6 +481,7 @@ mod tests {
         assert_eq!(s.next(None), held);
         // It answers again: its pose, and extrapolation is possible again.
         assert_eq!(s.next(Some(at(1e-3))), at(1e-3));
-        assert!((s.next(None)[12] - (2e-3 - held[12])).abs() < 1e-15);
+        let p = s.next(None);
+        assert!((p[12] - (3.0 * 1e-3 - 3.0 * held[12] + held[12])).abs() < 1e-15);
     }
 }

@@ -246,6 +246,7 @@ fn serve(listener: &TcpListener, shared: &Shared, version: u16, robot: &mut Robo
             Err(_) => {
                 // No client: the arm stands still (its clock still runs).
                 let _ = robot.panda.step(None);
+                shared.publish(robot.panda.state(), robot.error, false);
                 pace(&mut deadline);
                 continue;
             }
@@ -265,6 +266,7 @@ fn serve(listener: &TcpListener, shared: &Shared, version: u16, robot: &mut Robo
             pace(&mut deadline);
         };
         session.abandon(robot);
+        shared.publish(robot.panda.state(), robot.error, false);
         if let End::Protocol(why) = end {
             shared.count(|s| s.protocol_errors.push(why));
         }
