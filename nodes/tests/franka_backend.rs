@@ -21,8 +21,20 @@ use sim_robot::fci::{FakePanda, FakePandaConfig};
 /// The tests share the machine's two cores with 1 kHz loops: one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
+/// One test at a time, on this thread and the ones it starts (the fake's, franka's control
+/// loop) at real-time priority where the machine allows it, as the bridge is deployed: without
+/// it a busy machine delays cycles, and the robot's discontinuity checks stop the arm.
 fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+    let guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let rt = msgs::rt::RtConfig {
+        sched_fifo_priority: Some(20),
+        ..Default::default()
+    };
+    for w in rt.apply() {
+        eprintln!("{w}");
+    }
+    let _ = msgs::rt::set_timer_slack_ns(1);
+    guard
 }
 
 fn loopback() -> SocketAddr {

@@ -12,7 +12,8 @@
 //! error name; the robot stays where it was until [`SimPanda::recover`].
 //!
 //! The joints track the IK solution exactly (an ideal joint controller). A cycle without a
-//! command (a lost packet) extrapolates the last commanded velocity; more than
+//! command (a lost packet) extrapolates the last commanded velocity (and, with
+//! `carry_acceleration`, its acceleration); more than
 //! `max_missed_cycles` in a row raise `communication_constraints_violation`.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -33,6 +34,11 @@ pub struct PandaConfig {
     pub start_pose_tolerance: f64,
     /// Consecutive cycles without a command before `communication_constraints_violation`.
     pub max_missed_cycles: u32,
+    /// A lost command is carried on at the commanded velocity and acceleration (`true`) or at
+    /// the velocity alone (`false`, the default). How the real robot carries it on is not
+    /// published; with the acceleration, one missed cycle while the arm brakes or accelerates
+    /// at the bridge's limits stays below the robot's jerk limit (the fake Panda's choice).
+    pub carry_acceleration: bool,
     /// Initial joint positions.
     pub q_initial: [f64; DOF],
     /// Inverse kinematics settings.
@@ -46,6 +52,7 @@ impl Default for PandaConfig {
             rate_limiter: false,
             start_pose_tolerance: 1e-3,
             max_missed_cycles: 20,
+            carry_acceleration: false,
             q_initial: Q_HOME,
             ik: IkSettings::default(),
         }
@@ -263,11 +270,17 @@ impl SimPanda {
                 if self.missed > self.cfg.max_missed_cycles {
                     return self.abort(PandaError::CommunicationConstraints);
                 }
-                // Hold the commanded velocity for the lost cycle.
+                // Carry the commanded velocity (and acceleration) on for the lost cycle.
                 let last = self.state.o_t_ee_c;
-                let w = self.rot.v * CYCLE_S;
+                let k = if self.cfg.carry_acceleration {
+                    CYCLE_S
+                } else {
+                    0.0
+                };
+                let v = self.trans.v + self.trans.a * k;
+                let w = (self.rot.v + self.rot.a * k) * CYCLE_S;
                 let pose = Isometry3::from_parts(
-                    Translation3::from(last.translation.vector + self.trans.v * CYCLE_S),
+                    Translation3::from(last.translation.vector + v * CYCLE_S),
                     UnitQuaternion::from_scaled_axis(w) * last.rotation,
                 );
                 (pose, false)

@@ -50,7 +50,8 @@ pub struct FakePandaConfig {
 
 impl FakePandaConfig {
     /// A Panda at `panda.q_initial` listening on `listen`. The arm's own low-pass filter and
-    /// rate limiter are switched off: libfranka applies its filter on the client.
+    /// rate limiter are switched off (libfranka applies its filter on the client), and a lost
+    /// command is carried on at its velocity and acceleration.
     pub fn new(listen: SocketAddr, panda: PandaConfig) -> Self {
         Self {
             listen,
@@ -58,6 +59,7 @@ impl FakePandaConfig {
             panda: PandaConfig {
                 lowpass_cutoff_hz: None,
                 rate_limiter: false,
+                carry_acceleration: true,
                 ..panda
             },
         }
