@@ -18,6 +18,12 @@ use robot_bridge::{Backend, BackendError, BridgeConfig, Mode, ObstacleIn, Setpoi
 use sim_robot::PandaConfig;
 use sim_robot::fci::{FakePanda, FakePandaConfig};
 
+/// The fake's patience per cycle (lockstep): the robot's clock waits for the bridge's answer
+/// this long, so that the machine's scheduling (2 cores, no real-time kernel, CI) cannot make
+/// cycles late; lost and late packets are then the injected ones. `hrc node fake_panda` runs
+/// on the robot's own clock.
+const LOCKSTEP: Duration = Duration::from_millis(30);
+
 /// The tests share the machine's two cores with 1 kHz loops: one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -46,7 +52,9 @@ fn cell() -> (Planner, FakePanda) {
     let (sc, _) = nodes::common::load_scenario(None).unwrap();
     let planner = nodes::planner::planner_for(&sc, None).unwrap();
     let arm = PandaConfig::resting_at(&planner.last().position).unwrap();
-    let fake = FakePanda::start(FakePandaConfig::new(loopback(), arm)).unwrap();
+    let mut cfg = FakePandaConfig::new(loopback(), arm);
+    cfg.lockstep = Some(LOCKSTEP);
+    let fake = FakePanda::start(cfg).unwrap();
     (planner, fake)
 }
 
@@ -68,7 +76,6 @@ struct Rig {
     planner: Planner,
     backend: FrankaBackend,
     stage: BridgeStage,
-    t0: Instant,
     cycles: u64,
     setpoint: Option<SetpointIn>,
 }
@@ -86,14 +93,15 @@ impl Rig {
             planner,
             backend,
             stage,
-            t0: Instant::now(),
             cycles: 0,
             setpoint: None,
         }
     }
 
+    /// The robot's clock (its cycle counter): the bridge and the planner run on it, as the
+    /// bridge does with the real robot, so a stalled test thread is not a stale stream.
     fn now(&self) -> f64 {
-        self.t0.elapsed().as_secs_f64()
+        self.stage.measured().cycle as f64 * 1e-3
     }
 
     /// One bridge cycle; the planner's setpoint unless `silent` (its stream has stopped).

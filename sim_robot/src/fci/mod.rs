@@ -46,6 +46,11 @@ pub struct FakePandaConfig {
     pub version: u16,
     /// The simulated arm.
     pub panda: PandaConfig,
+    /// `None`: the robot's own 1 kHz clock, whatever the client does (as the robot). `Some(p)`:
+    /// lockstep, for tests on a busy machine: a cycle of a running motion waits up to `p` for
+    /// the answer to the last state (a virtual clock that the client's scheduling cannot
+    /// outrun); a command lost by injection still counts as missed at once.
+    pub lockstep: Option<Duration>,
 }
 
 impl FakePandaConfig {
@@ -56,6 +61,7 @@ impl FakePandaConfig {
         Self {
             listen,
             version: PANDA_FCI_VERSION,
+            lockstep: None,
             panda: PandaConfig {
                 lowpass_cutoff_hz: None,
                 rate_limiter: false,
@@ -162,7 +168,7 @@ impl FakePanda {
         let sh = Arc::clone(&shared);
         let thread = std::thread::Builder::new()
             .name("fake-panda".into())
-            .spawn(move || serve(&listener, &sh, cfg.version, &mut robot))?;
+            .spawn(move || serve(&listener, &sh, cfg.version, cfg.lockstep, &mut robot))?;
         Ok(Self {
             addr,
             shared,
@@ -240,7 +246,13 @@ fn pace(deadline: &mut Instant) {
     }
 }
 
-fn serve(listener: &TcpListener, shared: &Shared, version: u16, robot: &mut Robot) {
+fn serve(
+    listener: &TcpListener,
+    shared: &Shared,
+    version: u16,
+    lockstep: Option<Duration>,
+    robot: &mut Robot,
+) {
     let mut deadline = Instant::now();
     while !shared.stop.load(Ordering::Relaxed) {
         let (tcp, _) = match listener.accept() {
@@ -257,7 +269,7 @@ fn serve(listener: &TcpListener, shared: &Shared, version: u16, robot: &mut Robo
         let session = ip
             .and_then(|ip| UdpSocket::bind((ip, 0)))
             .and_then(|udp| udp.set_nonblocking(true).map(|()| udp))
-            .and_then(|udp| Session::new(tcp, udp, shared, version));
+            .and_then(|udp| Session::new(tcp, udp, shared, version, lockstep));
         let Ok(mut session) = session else {
             continue;
         };

@@ -7,6 +7,7 @@
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
 use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
 
 use franka::wire::robot::v5;
 use panda::PandaError;
@@ -60,6 +61,10 @@ pub struct Session<'a> {
     fresh: u128,
     commands_seen: u64,
     last_sent: u64,
+    /// Lockstep: how long a cycle of a motion waits for the answer to the last state.
+    lockstep: Option<Duration>,
+    /// The motion has had its first command (before it, the client is still starting it).
+    commanded: bool,
 }
 
 const CONTROLLER_IDLE: u8 = v5::ControllerMode::Other as u8;
@@ -71,6 +76,7 @@ impl<'a> Session<'a> {
         udp: UdpSocket,
         shared: &'a Shared,
         version: u16,
+        lockstep: Option<Duration>,
     ) -> std::io::Result<Self> {
         tcp.set_nonblocking(true)?;
         tcp.set_nodelay(true)?;
@@ -86,6 +92,8 @@ impl<'a> Session<'a> {
             fresh: 0,
             commands_seen: 0,
             last_sent: 0,
+            lockstep,
+            commanded: false,
         })
     }
 
@@ -158,6 +166,7 @@ impl<'a> Session<'a> {
                     // impedance controllers, nothing else.
                     v5::MoveStatus::InvalidArgumentRejected
                 } else {
+                    self.commanded = false;
                     self.motion = Some(Motion {
                         id: req.command_id,
                         command: req.command,
@@ -233,10 +242,28 @@ impl<'a> Session<'a> {
 
     /// The command that answers the last state sent, if it arrived in this cycle (after the
     /// injected drops). An answer to an earlier state is late: its cycle has gone by (the arm
-    /// carried the motion on), and applying it now would step back.
+    /// carried the motion on), and applying it now would step back. In lockstep a cycle of a
+    /// running motion waits for the answer (or its injected loss) up to the patience.
     fn newest_command(&mut self) -> Option<wire::Command> {
+        let wait = self.lockstep.filter(|_| {
+            self.motion.is_some() && self.commanded && self.last_sent == self.message_id
+        });
+        let deadline = wait.map(|w| Instant::now() + w);
+        loop {
+            let (answer, settled) = self.drain();
+            if answer.is_some() || settled || deadline.is_none_or(|d| Instant::now() >= d) {
+                return answer;
+            }
+            std::thread::sleep(Duration::from_micros(20));
+        }
+    }
+
+    /// Read every queued command: the answer to the last state if there, and whether that
+    /// answer is settled (arrived, or lost by injection).
+    fn drain(&mut self) -> (Option<wire::Command>, bool) {
         let mut buf = [0u8; COMMAND_LEN + 1];
-        let mut newest: Option<wire::Command> = None;
+        let mut answer: Option<wire::Command> = None;
+        let mut settled = false;
         let drop_every = self.shared.drop_every.load(Ordering::Relaxed) as u64;
         while let Ok(n) = self.udp.recv(&mut buf) {
             let Some(c) = (n == COMMAND_LEN)
@@ -249,15 +276,17 @@ impl<'a> Session<'a> {
             self.commands_seen += 1;
             if drop_every > 0 && self.commands_seen.is_multiple_of(drop_every) {
                 self.shared.count(|s| s.dropped += 1);
+                settled |= c.message_id == self.last_sent;
                 continue;
             }
             if c.message_id != self.last_sent {
                 self.shared.count(|s| s.late += 1);
                 continue;
             }
-            newest = Some(c);
+            settled = true;
+            answer = Some(c);
         }
-        newest
+        (answer, settled)
     }
 
     /// One 1 ms cycle: serve TCP, take the newest command, step the arm, send the state.
@@ -284,6 +313,7 @@ impl<'a> Session<'a> {
                 self.reflex(robot, e)?;
             } else {
                 if cmd.is_some() {
+                    self.commanded = true;
                     self.shared.count(|s| s.commands += 1);
                 } else {
                     self.shared.count(|s| s.missed += 1);
