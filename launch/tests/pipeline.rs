@@ -76,6 +76,9 @@ fn finish(child: Child) -> Value {
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "hrc up failed: {err}");
+    // It says where the recording goes, and a redirected log carries no colour codes.
+    assert!(err.contains("recording to "), "{err}");
+    assert!(!o.stderr.contains(&0x1b), "ANSI codes in a redirected log");
     serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("summary: {e}\n{err}"))
 }
 

@@ -130,10 +130,18 @@ fn json_output_has_exactly_the_documented_keys() {
         "engagement_distance_m",
         "safety_distance_m",
         "flange",
+        "passed",
     ];
     want.sort();
     assert_eq!(keys, want);
     assert_eq!(v["completed"], true);
+    assert_eq!(v["passed"], true);
+    // A log redirected to a file carries no colour codes.
+    assert!(
+        !o.stderr.contains(&0x1b),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     // The headline is the whole arm's (a gap, safety distance 0); the flange's beside it.
     assert_eq!(v["safety_distance_m"], 0.0);
     let mut flange: Vec<&str> = v["flange"]
@@ -520,4 +528,44 @@ fn the_arm_rule_stops_the_forearm_short_of_a_hand_the_flange_never_nears() {
         unsafe_without >= 4,
         "without the arm rule only {unsafe_without} arm-unsafe"
     );
+}
+
+#[test]
+fn strict_makes_a_run_that_did_not_pass_exit_non_zero_after_its_figures() {
+    let scenario = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../sim_robot/scenarios/09_crossing_fast.toml"
+    );
+    let o = hrc()
+        .args([
+            "sim",
+            "--json",
+            "--strict",
+            "--controller",
+            "none",
+            "--scenario",
+            scenario,
+        ])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        v["passed"], false,
+        "the robot that ignores the hand does not pass"
+    );
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("did not pass (--strict)"));
+    // Without --strict the same run exits 0.
+    let o = hrc()
+        .args([
+            "sim",
+            "--json",
+            "--controller",
+            "none",
+            "--scenario",
+            scenario,
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
 }

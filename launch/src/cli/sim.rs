@@ -47,9 +47,13 @@ pub struct Args {
     /// `markers` (noise model) or `rendered` (rendered frames through the AprilTag detector).
     #[arg(long, value_enum)]
     pub camera: Option<CameraArg>,
-    /// Print one JSON object with the metrics on standard output.
+    /// Print one JSON object with the metrics and `passed` on standard output.
     #[arg(long)]
     pub json: bool,
+    /// Exit non-zero when the run did not pass (unsafe, or not done within the scenario's
+    /// budget), after printing its figures: for scripts and CI.
+    #[arg(long)]
+    pub strict: bool,
     /// Write trace.csv and Figure 9 style plots (SVG) into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -57,6 +61,14 @@ pub struct Args {
     /// `--set avoidance.clear_m=0.2`.
     #[arg(long = "set", value_name = "NAME=VALUE", value_parser = crate::harness::tune::parse_assignment)]
     pub sets: Vec<(String, f64)>,
+}
+
+/// What `hrc sim` prints: the run's metrics and whether it passed.
+#[derive(serde::Serialize)]
+struct SimJson<'a> {
+    #[serde(flatten)]
+    metrics: &'a crate::harness::metrics::RunMetrics,
+    passed: bool,
 }
 
 /// Run the scenario and print its metrics.
@@ -95,11 +107,19 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(d) = &run.detector {
         tracing::info!(detector = ?d, "rendered frames");
     }
+    let out = SimJson {
+        metrics: &run.metrics,
+        passed: run.passed,
+    };
     if a.json {
-        println!("{}", serde_json::to_string(&run.metrics)?);
+        println!("{}", serde_json::to_string(&out)?);
     } else {
-        println!("{}", serde_json::to_string_pretty(&run.metrics)?);
-        println!("passed: {}", run.passed);
+        println!("{}", serde_json::to_string_pretty(&out)?);
     }
+    anyhow::ensure!(
+        run.passed || !a.strict,
+        "{}: the run did not pass (--strict)",
+        sc.name
+    );
     Ok(())
 }

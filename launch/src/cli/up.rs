@@ -21,6 +21,9 @@ pub struct Args {
     /// Service prefix, replacing the launch file's.
     #[arg(long)]
     pub prefix: Option<String>,
+    /// Exit non-zero when the run did not pass (its summary says why), for scripts and CI.
+    #[arg(long)]
+    pub strict: bool,
 }
 
 /// Run it; prints the summary as JSON.
@@ -61,8 +64,10 @@ pub fn run(a: Args) -> Result<()> {
             exe: std::env::current_exe()?,
         },
     )?;
+    let mut passed = true;
     match summary {
         Some(summary) => {
+            passed = summary.passed;
             println!("{}", serde_json::to_string_pretty(&summary)?);
             tracing::info!(
                 passed = summary.passed,
@@ -73,5 +78,6 @@ pub fn run(a: Args) -> Result<()> {
         }
         None => tracing::info!("not recorded (record = false): no summary"),
     }
+    anyhow::ensure!(passed || !a.strict, "the run did not pass (--strict)");
     Ok(())
 }

@@ -342,6 +342,11 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
     let mut segments = 0usize;
     let mut recorder = if file.record {
         segments = 1;
+        tracing::info!(
+            "recording to {}: open it in Foxglove (Open local file), or `hrc replay {}`",
+            mcap.display(),
+            mcap.display()
+        );
         let c = spawn_recorder(1)?;
         // Let the recorder subscribe before the first samples flow.
         std::thread::sleep(Duration::from_millis(500));
