@@ -536,18 +536,21 @@ fn strict_makes_a_run_that_did_not_pass_exit_non_zero_after_its_figures() {
         env!("CARGO_MANIFEST_DIR"),
         "/../sim_robot/scenarios/09_crossing_fast.toml"
     );
-    let o = hrc()
-        .args([
-            "sim",
-            "--json",
-            "--strict",
-            "--controller",
-            "none",
-            "--scenario",
-            scenario,
-        ])
-        .output()
-        .unwrap();
+    let run = |extra: &[&str]| {
+        hrc()
+            .args([
+                "sim",
+                "--json",
+                "--controller",
+                "none",
+                "--scenario",
+                scenario,
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["--strict"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(
         v["passed"], false,
@@ -556,16 +559,5 @@ fn strict_makes_a_run_that_did_not_pass_exit_non_zero_after_its_figures() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("did not pass (--strict)"));
     // Without --strict the same run exits 0.
-    let o = hrc()
-        .args([
-            "sim",
-            "--json",
-            "--controller",
-            "none",
-            "--scenario",
-            scenario,
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success());
+    assert!(run(&[]).status.success());
 }
