@@ -396,10 +396,11 @@ fn a_robot_that_never_answers_is_given_up_after_the_timeout() {
 /// Set by the takeover test for the bridge process it starts (and kills).
 const CHILD_ADDR: &str = "HRC_TEST_FAKE_PANDA_ADDR";
 
-/// Not a test of its own: the bridge process of the takeover test below (this test binary
-/// started again with `CHILD_ADDR` set), following the planner until it is killed. Without
-/// `CHILD_ADDR` it returns at once.
+/// Not a test of its own (ignored, so it never reports a pass): the bridge process of the
+/// takeover test below, this test binary started again with `--ignored` and `CHILD_ADDR` set,
+/// following the planner until it is killed.
 #[test]
+#[ignore = "the takeover test's child process"]
 fn takeover_helper_bridge_process() {
     let Some(addr) = std::env::var_os(CHILD_ADDR) else {
         return;
@@ -415,7 +416,12 @@ fn a_bridge_killed_mid_motion_leaves_the_robot_stopped_and_the_next_one_takes_ov
     let _s = serial();
     let (planner, fake) = cell();
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "takeover_helper_bridge_process", "--nocapture"])
+        .args([
+            "--exact",
+            "takeover_helper_bridge_process",
+            "--ignored",
+            "--nocapture",
+        ])
         .env(CHILD_ADDR, fake.addr().to_string())
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())

@@ -100,7 +100,7 @@ impl BridgeStage {
             }
         };
         self.clock = self.measured.cycle;
-        let out = if dt > 0.0 {
+        let (out, limit_violation) = if dt > 0.0 {
             let out = *self.bridge.cycle(now, setpoint, obstacle, Some(&q), dt);
             let limit_violation = Limits::PANDA.broken_by(&self.last_cmd, &out.motion, dt);
             if limit_violation {
@@ -112,7 +112,6 @@ impl BridgeStage {
             // No robot time has passed (its state is late): the same command again.
             (*self.bridge.last(), false)
         };
-        let (out, limit_violation) = out;
         let robot_error = match backend.write(&out.o_t_ee) {
             Ok(m) => {
                 if paced && std::mem::take(&mut self.resync) {
