@@ -13,4 +13,5 @@
 pub mod atomic_file;
 pub mod cli;
 pub mod harness;
+pub mod logfwd;
 pub mod ops;

@@ -75,19 +75,26 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let print = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         // Colours on a terminal only (a redirected log stays plain text), never with NO_COLOR.
         .with_ansi(
             std::io::IsTerminal::is_terminal(&std::io::stderr())
                 && std::env::var_os("NO_COLOR").is_none(),
-        )
+        );
+    tracing_subscriber::registry()
+        .with(filter)
+        .with(print)
+        // A pipeline process's lines also go to the recorder (`launch::logfwd`).
+        .with(launch::logfwd::Forward)
         .init();
-    match dispatch(Cli::parse().command) {
+    let result = dispatch(Cli::parse().command);
+    launch::logfwd::stop();
+    match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");

@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 use launch::ops::recording::Recording;
 use serde_json::Value;
 
+mod common;
+
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn hrc() -> Command {
@@ -39,6 +41,11 @@ fn start_up(out: &Path, tag: &str, duration: f64) -> Child {
 }
 
 fn start_launch(launch: Option<&Path>, out: &Path, tag: &str, duration: f64) -> Child {
+    // Every run serves its live view, each on a free port (a viewer elsewhere on 8765 stays).
+    start_live(launch, out, tag, duration, "127.0.0.1:0")
+}
+
+fn start_live(launch: Option<&Path>, out: &Path, tag: &str, duration: f64, live: &str) -> Child {
     let mut c = hrc();
     c.arg("up");
     if let Some(l) = launch {
@@ -49,6 +56,8 @@ fn start_launch(launch: Option<&Path>, out: &Path, tag: &str, duration: f64) -> 
         &duration.to_string(),
         "--prefix",
         &prefix(tag),
+        "--live",
+        live,
         "--out",
     ])
     .arg(out)
@@ -118,7 +127,27 @@ fn scenario_clock(rec: &Recording) -> impl Fn(u64) -> f64 {
 fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = tmp("up");
-    let s = finish(start_up(&out, "up", 15.0));
+    let addr = format!("127.0.0.1:{}", common::free_port());
+    let child = start_live(None, &out, "up", 15.0, &addr);
+    // A viewer connects while the run goes on, as Foxglove would, and gets the scene, the frame
+    // tree, the setpoints and the processes' log lines.
+    let live = ["/viz/scene", "/tf", "/hrc/planner/setpoint", "/log"];
+    let viewer = std::thread::spawn(move || {
+        let mut c = common::Client::connect(&addr, Duration::from_secs(20), &live)?;
+        c.subscribe(&live);
+        c.one_of_each(&live, Duration::from_secs(20))
+    });
+    let s = finish(child);
+    let got = viewer.join().unwrap().expect("the live view");
+    {
+        use foxglove::Decode;
+        let scene = foxglove::messages::SceneUpdate::decode(&got["/viz/scene"].data[..]).unwrap();
+        assert!(scene.entities.iter().any(|e| e.id == "path"), "{scene:?}");
+        let tf = foxglove::messages::FrameTransforms::decode(&got["/tf"].data[..]).unwrap();
+        assert!(tf.transforms.iter().any(|t| t.child_frame_id == "camera"));
+        let log = foxglove::messages::Log::decode(&got["/log"].data[..]).unwrap();
+        assert!(!log.name.is_empty() && !log.message.is_empty(), "{log:?}");
+    }
     let m = &s["metrics"];
     assert_eq!(m["completed"], true, "every pass completed: {s:#}");
     assert_eq!(m["limit_violations"], 0, "{s:#}");
@@ -142,10 +171,46 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
             rec.channels
         );
     }
-    for t in ["/viz/ee", "/viz/scene"] {
+    for t in ["/viz/ee", "/viz/scene", "/tf", "/log"] {
         let c = rec.channels.iter().find(|c| c.topic == t).expect(t);
         assert!(c.count > 0 && c.encoding == "protobuf", "{c:?}");
     }
+    // Every process's log lines are in the recording, by process.
+    {
+        use foxglove::Decode;
+        let bytes = std::fs::read(&file).unwrap();
+        let mut by: std::collections::BTreeMap<String, usize> = Default::default();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic == "/log" {
+                let l = foxglove::messages::Log::decode(&m.data[..]).unwrap();
+                *by.entry(l.name).or_default() += 1;
+            }
+        }
+        for p in ["sim_robot", "perception", "planner", "robot_bridge"] {
+            assert!(
+                by.get(p).is_some_and(|&n| n > 0),
+                "no log line of {p}: {by:?}"
+            );
+        }
+    }
+    // Log times on the wall clock (the run happened just now), stage stamps monotonic.
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let t = rec.states[0].log_time;
+    assert!(
+        t < wall && wall - t < 600_000_000_000,
+        "log time {t} vs wall {wall}"
+    );
+    assert!(rec.states[0].rec.header.stamps_ns.bridge_out < t / 2);
+    // publish_time never goes back on a robot topic of one publisher.
+    assert!(
+        rec.feedback
+            .windows(2)
+            .all(|w| w[1].publish_time >= w[0].publish_time)
+    );
     assert_eq!(rec.gaps(), 0);
     // The bridge's commanded stream never broke a Panda limit and nothing non-finite went out.
     assert!(
@@ -173,6 +238,25 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
             );
             assert_eq!(v["channels"]["/viz/ee"]["schema"], "foxglove.PoseInFrame");
             assert_eq!(v["metadata"]["hrc.recording"]["robot/state.gaps"], "0");
+            // The run's context is attached: the scenario and the launch file.
+            let att: Vec<&str> = v["attachments"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(Value::as_str)
+                .collect();
+            assert!(
+                att.contains(&"scenario.toml") && att.contains(&"launch.toml"),
+                "{att:?}"
+            );
+            if v["schemas_checked"] == true {
+                assert!(
+                    v["channels"]["/hrc/robot/state"]["validated"]
+                        .as_u64()
+                        .unwrap()
+                        > 100
+                );
+            }
         }
         other => {
             let why = format!("{other:?}");

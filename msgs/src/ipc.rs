@@ -66,7 +66,8 @@ message!(
     crate::Setpoint,
     crate::RobotCommand,
     crate::RobotState,
-    crate::GroundTruth
+    crate::GroundTruth,
+    crate::LogLine
 );
 
 /// iceoryx2's own log: errors only, unless `IOX2_LOG_LEVEL` says otherwise.
@@ -156,9 +157,9 @@ impl Ipc {
             .publish_subscribe::<T>()
             .history_size(1)
             .subscriber_max_buffer_size(MAX_BUFFER)
-            .max_publishers(MAX_PUBLISHERS)
+            .max_publishers(topic.max_publishers)
             .max_subscribers(MAX_SUBSCRIBERS)
-            .max_nodes(MAX_PUBLISHERS + MAX_SUBSCRIBERS + 2)
+            .max_nodes(topic.max_publishers + MAX_SUBSCRIBERS + 2)
             .open_or_create()
             .map_err(|e| err(format!("service {name}"))(&e))
     }

@@ -322,3 +322,132 @@ pub struct GroundTruth {
     /// Reserved (0).
     pub reserved: u32,
 }
+
+/// Bytes of a log line's text ([`LogLine::text`]); longer lines are cut at a character boundary.
+pub const LOG_TEXT: usize = 480;
+/// Bytes of a log line's process name and of its source ([`LogLine::process`], [`LogLine::target`]).
+pub const LOG_NAME: usize = 48;
+
+/// Log levels of [`LogLine::level`] (foxglove.Log's numbering).
+pub mod log_level {
+    /// Debug and trace.
+    pub const DEBUG: u8 = 1;
+    /// Info.
+    pub const INFO: u8 = 2;
+    /// Warning.
+    pub const WARNING: u8 = 3;
+    /// Error.
+    pub const ERROR: u8 = 4;
+}
+
+/// One line of a process's log, for the recorder (which writes it as `foxglove.Log`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrc::LogLine/v1")]
+pub struct LogLine {
+    /// Header (`seq` per process; no stage stamps).
+    pub header: Header,
+    /// When it was logged: wall clock, ns since the Unix epoch.
+    pub wall_ns: u64,
+    /// When it was logged: `CLOCK_MONOTONIC` (ns), the stage stamps' clock.
+    pub mono_ns: u64,
+    /// One of [`log_level`].
+    pub level: u8,
+    /// Valid bytes of `process`, `target`, `text`.
+    pub process_len: u8,
+    /// Valid bytes of `target`.
+    pub target_len: u8,
+    /// Reserved (0).
+    pub reserved: u8,
+    /// Valid bytes of `text`.
+    pub text_len: u32,
+    /// The process that logged it (`planner`, `robot_bridge`, …), UTF-8.
+    pub process: [u8; LOG_NAME],
+    /// Where in the code (the tracing target, e.g. `nodes::planner`), UTF-8.
+    pub target: [u8; LOG_NAME],
+    /// The message and its fields, UTF-8.
+    pub text: [u8; LOG_TEXT],
+}
+
+impl Default for LogLine {
+    fn default() -> Self {
+        Self {
+            header: Header::new(0),
+            wall_ns: 0,
+            mono_ns: 0,
+            level: log_level::INFO,
+            process_len: 0,
+            target_len: 0,
+            reserved: 0,
+            text_len: 0,
+            process: [0; LOG_NAME],
+            target: [0; LOG_NAME],
+            text: [0; LOG_TEXT],
+        }
+    }
+}
+
+/// Copy as much of `s` as fits into `buf` without splitting a character; the bytes copied.
+fn put_str(buf: &mut [u8], s: &str) -> usize {
+    let mut n = s.len().min(buf.len());
+    while !s.is_char_boundary(n) {
+        n -= 1;
+    }
+    buf[..n].copy_from_slice(&s.as_bytes()[..n]);
+    n
+}
+
+fn get_str(buf: &[u8], n: usize) -> &str {
+    let b = &buf[..n.min(buf.len())];
+    std::str::from_utf8(b).unwrap_or_else(|e| {
+        // Only a corrupted sample: keep the valid prefix.
+        std::str::from_utf8(&b[..e.valid_up_to()]).unwrap_or_default()
+    })
+}
+
+impl LogLine {
+    /// A line of `process` from `target` at `level` (cut to the buffers' sizes).
+    pub fn new(process: &str, target: &str, level: u8, text: &str) -> Self {
+        let mut l = Self {
+            level,
+            ..Self::default()
+        };
+        l.process_len = put_str(&mut l.process, process) as u8;
+        l.target_len = put_str(&mut l.target, target) as u8;
+        l.text_len = put_str(&mut l.text, text) as u32;
+        l
+    }
+    /// The process name.
+    pub fn process(&self) -> &str {
+        get_str(&self.process, self.process_len as usize)
+    }
+    /// The source.
+    pub fn target(&self) -> &str {
+        get_str(&self.target, self.target_len as usize)
+    }
+    /// The text.
+    pub fn text(&self) -> &str {
+        get_str(&self.text, self.text_len as usize)
+    }
+}
+
+#[cfg(test)]
+mod log_tests {
+    use super::*;
+
+    #[test]
+    fn a_log_line_keeps_its_text_and_cuts_long_text_at_a_character() {
+        let l = LogLine::new("planner", "nodes::planner", log_level::WARNING, "stale ✓");
+        assert_eq!(
+            (l.process(), l.target(), l.text()),
+            ("planner", "nodes::planner", "stale ✓")
+        );
+        let long = "é".repeat(LOG_TEXT); // 2 bytes each
+        let l = LogLine::new("p", "t", log_level::INFO, &long);
+        assert_eq!(l.text().len(), LOG_TEXT);
+        let odd = format!("x{long}");
+        let l = LogLine::new("p", "t", log_level::INFO, &odd);
+        assert_eq!(l.text().len(), LOG_TEXT - 1, "never half a character");
+        assert!(l.text().starts_with("xé"));
+    }
+}

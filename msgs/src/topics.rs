@@ -4,7 +4,9 @@
 
 use std::marker::PhantomData;
 
-use crate::{GroundTruth, MarkerObservation, ObstacleEstimate, RobotCommand, RobotState, Setpoint};
+use crate::{
+    GroundTruth, LogLine, MarkerObservation, ObstacleEstimate, RobotCommand, RobotState, Setpoint,
+};
 
 /// A topic: its name, its payload type, and whether publishing wakes the readers.
 #[derive(Debug)]
@@ -13,6 +15,8 @@ pub struct Topic<T> {
     pub name: &'static str,
     /// Whether every sample is followed by an event notification (event-driven readers).
     pub notify: bool,
+    /// Most publishers at once ([`crate::ipc::MAX_PUBLISHERS`] unless said otherwise).
+    pub max_publishers: usize,
     _t: PhantomData<fn() -> T>,
 }
 
@@ -29,8 +33,14 @@ impl<T> Topic<T> {
         Self {
             name,
             notify,
+            max_publishers: crate::ipc::MAX_PUBLISHERS,
             _t: PhantomData,
         }
+    }
+    /// The same topic with room for `n` publishers at once.
+    pub const fn with_publishers(mut self, n: usize) -> Self {
+        self.max_publishers = n;
+        self
     }
     /// The service name under `prefix`.
     pub fn service(&self, prefix: &str) -> String {
@@ -53,7 +63,11 @@ pub const STATE: Topic<RobotState> = Topic::new("robot/state", false);
 /// Simulated cell → recorder: ground truth.
 pub const GROUND_TRUTH: Topic<GroundTruth> = Topic::new("sim/ground_truth", false);
 
-/// Every topic name (for tools that check a recording).
+/// Every process → recorder: log lines (the recorder writes them as `foxglove.Log`).
+/// Every process publishes (with a restarted one's successor and the tools): room for 16.
+pub const LOG: Topic<LogLine> = Topic::new("log", false).with_publishers(16);
+
+/// Every data topic's name (for tools that check a recording; the log is not among them).
 pub const ALL: [&str; 7] = [
     MARKERS.name,
     OBSTACLE.name,

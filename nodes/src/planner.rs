@@ -18,7 +18,7 @@ use serde::Deserialize;
 use sim_robot::scenario::Scenario;
 
 use crate::common::Common;
-use crate::stages::controllers::Controller;
+use crate::stages::controllers::{Controller, Output};
 use crate::stages::planner::{PlannerStage, RobotFeedback, StageRules};
 use crate::wire;
 
@@ -106,6 +106,26 @@ fn fill(msg: &mut msgs::Setpoint, p: &Planner) {
     msg.n_control = n as u32;
 }
 
+/// The stage's output `o` as the setpoint payload (no stamps yet): the command, the speed
+/// scale and the HMM's state, the transition probabilities and the control points'
+/// displacements. The process and `hrc sim --mcap` build it here.
+pub fn setpoint_msg(o: &Output, stage: &PlannerStage) -> msgs::Setpoint {
+    let mut msg = msgs::Setpoint {
+        header: Header::new(0),
+        position: o.position.into(),
+        velocity: o.velocity.into(),
+        alpha: o.alpha,
+        alpha_hat: o.alpha_hat,
+        state: o.state as u32,
+        done: o.done as u32,
+        compute_ns: o.compute_ns,
+        cautious: stage.cautious() as u32,
+        ..Default::default()
+    };
+    fill(&mut msg, &stage.planner);
+    msg
+}
+
 /// The robot's feedback as the bridge process publishes it.
 pub fn feedback_from_state(s: &msgs::RobotState) -> RobotFeedback {
     RobotFeedback {
@@ -169,19 +189,7 @@ impl PlannerProcess {
         });
         self.last_step = Some(now_ns);
         let o = self.stage.step(ns_to_s(now_ns), self.robot.as_ref(), dt)?;
-        let mut msg = msgs::Setpoint {
-            header: Header::new(0),
-            position: o.position.into(),
-            velocity: o.velocity.into(),
-            alpha: o.alpha,
-            alpha_hat: o.alpha_hat,
-            state: o.state as u32,
-            done: o.done as u32,
-            compute_ns: o.compute_ns,
-            cautious: self.stage.cautious() as u32,
-            ..Default::default()
-        };
-        fill(&mut msg, &self.stage.planner);
+        let mut msg = setpoint_msg(&o, &self.stage);
         match (&self.newest, std::mem::take(&mut self.fresh)) {
             (Some((h, rx)), true) => {
                 msg.header.inherit(h);

@@ -63,6 +63,7 @@ pub fn run(which: NodeKind) -> Result<()> {
     };
     let _role = nodes::ownership::claim(&common.prefix, role)?;
     nodes::common::follow_supervisor()?;
+    crate::logfwd::start(role, &common.prefix);
     match which {
         NodeKind::SimRobot { common } => nodes::sim_cell::run(&common),
         NodeKind::Perception { common } => nodes::perception::run(&common),

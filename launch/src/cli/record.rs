@@ -25,6 +25,13 @@ pub struct Args {
     /// Stop after this many seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Serve the channels live to Foxglove over WebSocket on this address too (Foxglove's
+    /// usual one is 127.0.0.1:8765; port 0 takes a free port, named in the log).
+    #[arg(long, value_name = "ADDR")]
+    pub live: Option<std::net::SocketAddr>,
+    /// Attach a file to the recording (repeatable): the scenario, a launch file, a config.
+    #[arg(long, value_name = "FILE")]
+    pub attach: Vec<PathBuf>,
     /// Make an interrupted recording (`run.mcap.part`) readable: every finished chunk into a
     /// complete MCAP file (`--out`, or the name without `.part`), then exit.
     #[arg(long, value_name = "FILE.mcap.part")]
@@ -77,6 +84,8 @@ pub fn run(a: Args) -> Result<()> {
         scenario,
         scene_period_s: a.scene_period,
         duration_s: a.duration,
+        live: a.live,
+        attach: a.attach,
     })?;
     Ok(())
 }

@@ -24,9 +24,20 @@ pub struct Args {
     /// Wait this long for the readers before starting (s).
     #[arg(long, default_value_t = 1.0)]
     pub wait: f64,
+    /// Play every channel to Foxglove over WebSocket on this address instead (Foxglove's
+    /// usual one: 127.0.0.1:8765), rather than into the pipeline.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::ops::record::DEFAULT_LIVE)]
+    pub serve: Option<std::net::SocketAddr>,
 }
 
 /// Replay the file.
 pub fn run(a: Args) -> Result<()> {
+    if let Some(addr) = a.serve {
+        // Its own node only to catch SIGINT/SIGTERM, as every other command.
+        let ipc = msgs::ipc::Ipc::new("replay_serve", &a.prefix)?;
+        let p = crate::ops::serve::serve(&a.file, addr, a.speed, a.wait, |d| !ipc.wait(d))?;
+        tracing::info!(channels = p.channels, messages = p.messages, "served");
+        return Ok(());
+    }
     replay::run(&a.file, a.topic, &a.prefix, a.speed, a.wait)
 }

@@ -57,6 +57,10 @@ pub struct Args {
     /// Write trace.csv and Figure 9 style plots (SVG) into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Record the run into this MCAP file, in the recorder's format (the same channels,
+    /// schemas and 3D view; times on the virtual clock, starting now on the wall clock).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
     /// Replace a planner parameter (repeatable), by the names `hrc tune` takes, e.g.
     /// `--set avoidance.clear_m=0.2`.
     #[arg(long = "set", value_name = "NAME=VALUE", value_parser = crate::harness::tune::parse_assignment)]
@@ -88,7 +92,16 @@ pub fn run(a: Args) -> Result<()> {
         ..sim::SimOptions::default()
     };
     let wall = std::time::Instant::now();
-    let run = sim::run(&sc, &dir, &opts)?;
+    let run = match &a.mcap {
+        None => sim::run(&sc, &dir, &opts)?,
+        Some(file) => {
+            let scenario_text = match &a.scenario {
+                Some(p) => std::fs::read(p)?,
+                None => toml::to_string(&sc)?.into_bytes(),
+            };
+            record(&sc, &dir, &opts, file, scenario_text, &a)?
+        }
+    };
     let wall_s = wall.elapsed().as_secs_f64();
     if let Some(d) = &a.out {
         report::write(&run, d)?;
@@ -122,4 +135,50 @@ pub fn run(a: Args) -> Result<()> {
         sc.name
     );
     Ok(())
+}
+
+/// The run, recorded into `file`.
+fn record(
+    sc: &sim_robot::scenario::Scenario,
+    dir: &std::path::Path,
+    opts: &sim::SimOptions,
+    file: &std::path::Path,
+    scenario_text: Vec<u8>,
+    a: &Args,
+) -> Result<sim::SimRun> {
+    use crate::ops::encode::{RunEncoder, channels, wall_offset_now};
+    use crate::ops::sink::{Attachment, McapSink, Sinks};
+    let scene_period_s = 0.05;
+    let sinks = Sinks {
+        mcap: Some(McapSink::create(file, &channels())?),
+        live: None,
+    };
+    let scene = crate::ops::scene::SceneModel::new(sc, 4.0 * scene_period_s)?;
+    // Scenario time 0 is now on the wall clock.
+    let offset = wall_offset_now() + msgs::clock::now_ns() as i128 - sim::virtual_ns(0.0) as i128;
+    let mut enc = RunEncoder::new(sinks, Some(scene), scene_period_s, offset);
+    let run = sim::run_recorded(sc, dir, opts, Some(&mut enc))?;
+    let mut meta = std::collections::BTreeMap::new();
+    meta.insert("scenario".to_string(), sc.name.clone());
+    meta.insert("controller".to_string(), a.controller.name().to_string());
+    meta.insert("seed".to_string(), opts.seed.unwrap_or(sc.seed).to_string());
+    meta.insert("passed".to_string(), run.passed.to_string());
+    meta.insert("metrics".to_string(), serde_json::to_string(&run.metrics)?);
+    let recording = enc.metadata("sim");
+    let end = enc.wall(sim::virtual_ns(run.simulated_s));
+    let attachment = Attachment {
+        name: "scenario.toml".into(),
+        media_type: "application/toml".into(),
+        data: scenario_text,
+    };
+    enc.into_sinks().mcap.expect("a file").finish(
+        &[
+            ("hrc.recording".into(), recording),
+            ("hrc.sim".into(), meta),
+        ],
+        &[attachment],
+        end,
+    )?;
+    tracing::info!("recorded into {}", file.display());
+    Ok(run)
 }

@@ -21,6 +21,9 @@ pub struct Args {
     /// Service prefix, replacing the launch file's.
     #[arg(long)]
     pub prefix: Option<String>,
+    /// Serve the live view on this address instead of the launch file's (`off`: none).
+    #[arg(long, value_name = "ADDR|off")]
+    pub live: Option<String>,
     /// Exit non-zero when the run did not pass (its summary says why), for scripts and CI.
     #[arg(long)]
     pub strict: bool,
@@ -62,6 +65,17 @@ pub fn run(a: Args) -> Result<()> {
             out_dir: out_dir.clone(),
             prefix: a.prefix,
             exe: std::env::current_exe()?,
+            live: a
+                .live
+                .as_deref()
+                .map(|l| match l {
+                    "off" => Ok(None),
+                    a => a
+                        .parse()
+                        .map(Some)
+                        .with_context(|| format!("--live: {a:?} is not an address or `off`")),
+                })
+                .transpose()?,
         },
     )?;
     let mut passed = true;

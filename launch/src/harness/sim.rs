@@ -24,6 +24,7 @@ use sim_robot::{PandaConfig, SimBackend};
 use vision::DetectCounters;
 
 use super::metrics::{MetricsBuilder, RunMetrics};
+use crate::ops::encode::RunEncoder;
 
 /// Options of one run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -134,6 +135,37 @@ pub fn passed(sc: &Scenario, hand_left: f64, m: &RunMetrics, done_at: Option<f64
 
 /// Run a scenario (its file's folder resolves replay files).
 pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> {
+    run_recorded(sc, base_dir, opts, None)
+}
+
+/// The virtual clock's stamp of scenario time `t` (ns; from 1 s, as a zero stamp means "not
+/// passed").
+pub fn virtual_ns(t: f64) -> u64 {
+    1_000_000_000 + (t * 1e9).round() as u64
+}
+
+/// The lockstep run's messages as the processes would publish them, into a recording.
+struct Taps<'a> {
+    enc: &'a mut RunEncoder,
+    seq: [u64; 6],
+}
+
+impl Taps<'_> {
+    fn header(&mut self, i: usize) -> msgs::Header {
+        self.seq[i] += 1;
+        msgs::Header::new(self.seq[i] - 1)
+    }
+}
+
+/// Run a scenario and record every stage's messages into `enc` (the recorder's channels, on the
+/// virtual clock: [`virtual_ns`]).
+pub fn run_recorded(
+    sc: &Scenario,
+    base_dir: &Path,
+    opts: &SimOptions,
+    enc: Option<&mut RunEncoder>,
+) -> Result<SimRun> {
+    let mut taps = enc.map(|enc| Taps { enc, seq: [0; 6] });
     let wall = std::time::Instant::now();
     let dt = 1e-3;
     let seed = opts.seed.unwrap_or(sc.seed);
@@ -177,8 +209,22 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         ticks = k + 1;
         let t = k as f64 * dt;
         let hand_now = hand.at(t);
+        let now = virtual_ns(t);
         while let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
             let _ = tracker.observe(&d.obs, t); // refused input is counted by the tracker
+            if let Some(tp) = &mut taps {
+                let mut header = tp.header(0);
+                header.source_seq = header.seq;
+                header.stamp(msgs::Stage::Capture, virtual_ns(d.obs.capture_time));
+                header.stamp(msgs::Stage::CameraOut, now);
+                let m = msgs::MarkerObservation {
+                    header,
+                    position_cam: d.obs.position_cam.into(),
+                    marker_id: 0,
+                    reserved: 0,
+                };
+                tp.enc.marker(&m, now);
+            }
         }
         let mut new_setpoint = None;
         if k % ticks_per_plan == 0 {
@@ -198,6 +244,17 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
                 position: setpoint.position,
                 velocity: setpoint.velocity,
             });
+            if let Some(tp) = &mut taps {
+                let mut m = nodes::wire::estimate_to_msg(&est);
+                m.header = tp.header(1);
+                m.header.stamp(msgs::Stage::PerceptionOut, now);
+                tp.enc.obstacle(&m, now);
+                let mut m = nodes::planner::setpoint_msg(&setpoint, &stage);
+                m.header = tp.header(2);
+                m.header.stamp(msgs::Stage::PlannerIn, now);
+                m.header.stamp(msgs::Stage::PlannerOut, now);
+                tp.enc.setpoint(&m, now);
+            }
             last_est = Some(est);
         }
         let obstacle_msg = last_est.map(|e| ObstacleIn {
@@ -215,6 +272,38 @@ pub fn run(sc: &Scenario, base_dir: &Path, opts: &SimOptions) -> Result<SimRun> 
         }
         ee = c.measured.pose.translation.vector;
         q = c.measured.q;
+        if let Some(tp) = &mut taps {
+            let mut header = tp.header(3);
+            header.stamp(msgs::Stage::BridgeIn, now);
+            header.stamp(msgs::Stage::BridgeOut, now);
+            let cmd = msgs::RobotCommand {
+                header,
+                o_t_ee: c.out.o_t_ee,
+                cycle: k as u64 + 1,
+                flags: 0,
+                reserved: 0,
+            };
+            tp.enc.command(&cmd, now);
+            let mut h = tp.header(4);
+            h.stamp(msgs::Stage::BridgeOut, now);
+            let st = nodes::robot_bridge::state_msg(&c, &bridge, h, now + 1_000_000, 0);
+            tp.enc.state(&st, now);
+            let mut h = tp.header(5);
+            h.stamp(msgs::Stage::Capture, now);
+            let truth = msgs::GroundTruth {
+                header: h,
+                scenario_time_s: t,
+                hand: hand_now.map_or([0.0; 3], Into::into),
+                ee: ee.into(),
+                q,
+                hand_present: hand_now.is_some() as u32,
+                hand_done: hand.window().is_none_or(|w| t > w.1) as u32,
+                finished: done_at.is_some_and(|d| t - d > 0.5) as u32,
+                reserved: 0,
+            };
+            tp.enc.truth(&truth, now);
+            tp.enc.tick(now);
+        }
         metrics.tick(t, &ee, Some(&c.measured.q), hand_now.as_ref());
         if opts.trace_every > 0 && k % opts.trace_every == 0 {
             trace.push(TraceRow {

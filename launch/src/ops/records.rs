@@ -3,10 +3,11 @@
 
 use anyhow::{Result, bail};
 use msgs::{Header, STAGES, track_status};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// Stage stamps by name (ns, 0 = not passed).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct StampsRec {
     pub capture: u64,
     pub camera_out: u64,
@@ -18,13 +19,58 @@ pub struct StampsRec {
     pub bridge_out: u64,
 }
 
+/// The time a sample spent in each stage and between stages (ms), from its stamps; absent
+/// where a stamp is (a sample that did not pass that stage). Derived by the recorder so that a
+/// plot panel can draw them; the stamps stay the source.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct LatencyRec {
+    /// Exposure to the camera's publish.
+    pub camera: Option<f64>,
+    /// Camera publish to perception.
+    pub to_perception: Option<f64>,
+    /// In perception.
+    pub perception: Option<f64>,
+    /// Perception publish to the planner.
+    pub to_planner: Option<f64>,
+    /// In the planner.
+    pub planner: Option<f64>,
+    /// Planner publish to the bridge cycle that used it.
+    pub to_bridge: Option<f64>,
+    /// In the bridge cycle.
+    pub bridge: Option<f64>,
+    /// Exposure to the command written to the robot.
+    pub end_to_end: Option<f64>,
+}
+
+impl From<&Header> for LatencyRec {
+    fn from(h: &Header) -> Self {
+        use msgs::Stage::*;
+        let ms = |a, b| h.span(a, b).map(|ns| ns as f64 * 1e-6);
+        Self {
+            camera: ms(Capture, CameraOut),
+            to_perception: ms(CameraOut, PerceptionIn),
+            perception: ms(PerceptionIn, PerceptionOut),
+            to_planner: ms(PerceptionOut, PlannerIn),
+            planner: ms(PlannerIn, PlannerOut),
+            to_bridge: ms(PlannerOut, BridgeIn),
+            bridge: ms(BridgeIn, BridgeOut),
+            end_to_end: ms(Capture, BridgeOut),
+        }
+    }
+}
+
 /// A header as recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct HeaderRec {
+    /// Sequence number of the publisher (a jump: lost samples; a step back: a restart).
     pub seq: u64,
     /// The marker observation this sample derives from.
     pub source_seq: Option<u64>,
+    /// The stages' `CLOCK_MONOTONIC` stamps (ns).
     pub stamps_ns: StampsRec,
+    /// The spans between them (ms; older recordings have none).
+    #[serde(default)]
+    pub latency_ms: LatencyRec,
 }
 
 impl From<&Header> for HeaderRec {
@@ -43,6 +89,7 @@ impl From<&Header> for HeaderRec {
                 bridge_in: s[6],
                 bridge_out: s[7],
             },
+            latency_ms: LatencyRec::from(h),
         }
     }
 }
@@ -76,7 +123,7 @@ impl HeaderRec {
 }
 
 /// A marker observation as recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MarkerRec {
     pub header: HeaderRec,
     pub position_cam: [f64; 3],
@@ -105,7 +152,7 @@ impl From<&MarkerRec> for msgs::MarkerObservation {
 }
 
 /// One prediction as recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PredictionRec {
     pub horizon_s: f64,
     pub mean: [f64; 3],
@@ -113,7 +160,7 @@ pub struct PredictionRec {
 }
 
 /// An obstacle estimate as recorded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ObstacleRec {
     pub header: HeaderRec,
     pub time_s: f64,
@@ -124,6 +171,10 @@ pub struct ObstacleRec {
     pub cov: [f64; 9],
     pub velocity: [f64; 3],
     pub predictions: Vec<PredictionRec>,
+    /// The estimated hand's gap to the arm's surface at the newest measured joints (m; the
+    /// hand as a 4 cm sphere; derived by the recorder, absent without a track or joints).
+    #[serde(default)]
+    pub gap_m: Option<f64>,
 }
 
 fn status_name(s: u32) -> &'static str {
@@ -163,6 +214,7 @@ impl From<&msgs::ObstacleEstimate> for ObstacleRec {
                     cov: m.pred_cov[i],
                 })
                 .collect(),
+            gap_m: None,
         }
     }
 }
@@ -198,7 +250,7 @@ impl ObstacleRec {
 }
 
 /// A setpoint as recorded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct SetpointRec {
     pub header: HeaderRec,
     pub position: [f64; 3],
@@ -240,7 +292,7 @@ impl From<&msgs::Setpoint> for SetpointRec {
 }
 
 /// A robot command as recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct CommandRec {
     pub header: HeaderRec,
     pub position: [f64; 3],
@@ -260,7 +312,7 @@ impl From<&msgs::RobotCommand> for CommandRec {
 }
 
 /// A robot state as recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct StateRec {
     pub header: HeaderRec,
     pub position: [f64; 3],
@@ -296,7 +348,7 @@ impl From<&msgs::RobotState> for StateRec {
 }
 
 /// Ground truth as recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TruthRec {
     pub header: HeaderRec,
     pub scenario_time_s: f64,
@@ -307,6 +359,10 @@ pub struct TruthRec {
     pub q: Option<[f64; 7]>,
     pub hand_done: bool,
     pub finished: bool,
+    /// The true hand's gap to the arm's surface (m; the hand as a 4 cm sphere; derived by the
+    /// recorder, absent without a hand).
+    #[serde(default)]
+    pub gap_m: Option<f64>,
 }
 
 impl From<&msgs::GroundTruth> for TruthRec {
@@ -319,6 +375,7 @@ impl From<&msgs::GroundTruth> for TruthRec {
             q: Some(m.q),
             hand_done: m.hand_done != 0,
             finished: m.finished != 0,
+            gap_m: None,
         }
     }
 }

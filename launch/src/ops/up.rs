@@ -88,6 +88,10 @@ pub struct LaunchFile {
     /// Scene update period of the recording (s).
     #[serde(default = "default_scene_period")]
     pub scene_period_s: f64,
+    /// Serve the recorded channels live to Foxglove over WebSocket on this address
+    /// (`ws://127.0.0.1:8765` by default; `""` for no live view).
+    #[serde(default = "default_live")]
+    pub live: String,
     /// SIGTERM → SIGKILL grace (s).
     #[serde(default = "default_stop_timeout")]
     pub stop_timeout_s: f64,
@@ -100,6 +104,9 @@ fn default_prefix() -> String {
 }
 fn yes() -> bool {
     true
+}
+fn default_live() -> String {
+    crate::ops::record::DEFAULT_LIVE.into()
 }
 fn default_scene_period() -> f64 {
     0.05
@@ -124,6 +131,7 @@ impl LaunchFile {
         if f.process.is_empty() {
             bail!("{name}: process: no processes");
         }
+        f.live_addr().with_context(|| format!("{name}: live"))?;
         for (i, p) in f.process.iter().enumerate() {
             if !KINDS.contains(&p.name.as_str()) {
                 bail!(
@@ -139,6 +147,19 @@ impl LaunchFile {
             }
         }
         Ok(f)
+    }
+
+    /// The live view's address, none when switched off.
+    pub fn live_addr(&self) -> Result<Option<std::net::SocketAddr>> {
+        if self.live.is_empty() {
+            return Ok(None);
+        }
+        Ok(Some(self.live.parse().map_err(|e| {
+            anyhow::anyhow!(
+                "{:?} is not an address such as 127.0.0.1:8765: {e}",
+                self.live
+            )
+        })?))
     }
 }
 
@@ -157,6 +178,8 @@ pub struct UpOptions {
     pub prefix: Option<String>,
     /// The `hrc` executable to start the processes with.
     pub exe: PathBuf,
+    /// Replace the launch file's live-view address (`Some(None)`: no live view).
+    pub live: Option<Option<std::net::SocketAddr>>,
 }
 
 /// The summary of a run.
@@ -316,6 +339,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
     }
     // The supervisor's own node: it only catches SIGINT/SIGTERM (node.wait fails on them).
     let ipc = msgs::ipc::Ipc::new("supervisor", &prefix)?;
+    crate::logfwd::start("supervisor", &prefix);
     let mcap = opts.out_dir.join("run.mcap");
     let timeout = Duration::from_secs_f64(file.stop_timeout_s);
     // The recorder, supervised: a recorder that dies has its file recovered (every finished
@@ -325,8 +349,23 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         1 => mcap.clone(),
         k => opts.out_dir.join(format!("run.{k}.mcap")),
     };
+    let live = match opts.live {
+        Some(l) => l,
+        None => file.live_addr()?,
+    };
+    // The run's context travels with the recording: scenario, launch file, every config a
+    // process is given.
+    let mut attach = vec![
+        sc_path.display().to_string(),
+        opts.out_dir.join("launch.toml").display().to_string(),
+    ];
+    for p in &file.process {
+        for w in p.args.windows(2).filter(|w| w[0] == "--config") {
+            attach.push(base.join(&w[1]).display().to_string());
+        }
+    }
     let spawn_recorder = |k: usize| -> Result<Child> {
-        let args: Vec<String> = vec![
+        let mut args: Vec<String> = vec![
             "record".into(),
             "--prefix".into(),
             prefix.clone(),
@@ -337,6 +376,13 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
             "--scene-period".into(),
             file.scene_period_s.to_string(),
         ];
+        // A restarted recorder serves the view again (its predecessor's port is free).
+        if let Some(a) = live {
+            args.extend(["--live".into(), a.to_string()]);
+        }
+        for f in &attach {
+            args.extend(["--attach".into(), f.clone()]);
+        }
         spawn(&opts.exe, &args, &opts.out_dir.join("recorder.log"))
     };
     let mut segments = 0usize;
@@ -347,6 +393,11 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
             mcap.display(),
             mcap.display()
         );
+        if let Some(a) = live {
+            tracing::info!(
+                "live view: in Foxglove, Open connection → Foxglove WebSocket → ws://{a}"
+            );
+        }
         let c = spawn_recorder(1)?;
         // Let the recorder subscribe before the first samples flow.
         std::thread::sleep(Duration::from_millis(500));
