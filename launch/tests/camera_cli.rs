@@ -28,7 +28,7 @@ fn render_detect_and_play_a_recorded_directory() {
     let root = tmp("dir");
     let frames = root.join("frames");
     let st = hrc()
-        .args(["camera", "render", "--seconds", "4", "--scenario"])
+        .args(["camera", "render", "--duration", "4s", "--scenario"])
         .arg(scenario())
         .arg("--out")
         .arg(&frames)

@@ -166,7 +166,7 @@ fn json_output_has_exactly_the_documented_keys() {
 }
 
 #[test]
-fn out_writes_the_trace_and_three_plots() {
+fn out_writes_the_trace_and_the_plots() {
     let dir = std::env::temp_dir().join(format!("hrc-sim-out-{}", std::process::id()));
     let st = hrc()
         .args(["sim", "--xi", "0.5", "--out"])
@@ -176,9 +176,16 @@ fn out_writes_the_trace_and_three_plots() {
     assert!(st.success());
     let csv = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     assert!(csv.starts_with("t,ee_x,ee_y,ee_z") && csv.lines().count() > 1000);
-    for f in ["path_xy.svg", "positions.svg", "alpha.svg"] {
+    for f in [
+        "path_xy.svg",
+        "positions.svg",
+        "alpha.svg",
+        "hmm_state.svg",
+        "distance.svg",
+        "figure9.svg",
+    ] {
         let svg = std::fs::read_to_string(dir.join(f)).unwrap();
-        assert!(svg.starts_with("<svg") && svg.contains("<path"), "{f}");
+        assert!(svg.starts_with("<svg") && svg.contains("<polyline"), "{f}");
     }
 }
 

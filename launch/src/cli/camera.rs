@@ -17,8 +17,9 @@ pub enum CameraCmd {
         /// Scenario file (the built-in hand-above-EE scenario without it).
         #[arg(long)]
         scenario: Option<PathBuf>,
-        /// Seconds of camera time from t = 0.
-        #[arg(long, default_value_t = 5.0)]
+        /// Camera time to render from t = 0 (s, or with a unit: 500ms); `--seconds` is its
+        /// old name.
+        #[arg(long = "duration", alias = "seconds", default_value = "5", value_parser = super::parse_secs)]
         seconds: f64,
         /// New directory to write.
         #[arg(long)]
@@ -26,7 +27,7 @@ pub enum CameraCmd {
     },
     /// Detect the marker in every frame of a directory; prints one CSV row per frame, then a
     /// JSON summary (counters, and the position error when a truth.csv is beside the frames)
-    /// on standard error.
+    /// on standard error (with `--json`: the summary alone, on standard output).
     Detect {
         /// Directory of PNG/PGM frames.
         dir: PathBuf,
@@ -36,6 +37,9 @@ pub enum CameraCmd {
         /// Scenario whose [vision] table gives the defaults.
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Print the summary as JSON on standard output instead of the CSV rows.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -55,15 +59,21 @@ pub fn run(what: CameraCmd) -> Result<()> {
             dir,
             config,
             scenario,
+            json,
         } => {
             let (sc, _) = nodes::load_scenario(scenario.as_deref())?;
             let cfg: nodes::perception::PerceptionNodeConfig =
                 nodes::load_config(config.as_deref())?;
-            let stdout = std::io::stdout();
-            let mut rows = std::io::BufWriter::new(stdout.lock());
-            let r = camera::detect(&dir, &cfg.camera, &sc.vision, &mut rows)?;
-            rows.flush()?;
-            eprintln!("{}", serde_json::to_string_pretty(&r)?);
+            if json {
+                let r = camera::detect(&dir, &cfg.camera, &sc.vision, &mut std::io::sink())?;
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                let stdout = std::io::stdout();
+                let mut rows = std::io::BufWriter::new(stdout.lock());
+                let r = camera::detect(&dir, &cfg.camera, &sc.vision, &mut rows)?;
+                rows.flush()?;
+                eprintln!("{}", serde_json::to_string_pretty(&r)?);
+            }
         }
     }
     Ok(())

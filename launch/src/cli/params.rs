@@ -16,6 +16,10 @@ pub struct Args {
     /// Perception deviation to assume for the hand (m).
     #[arg(long, default_value_t = 0.01)]
     pub obstacle_sigma: f64,
+    /// Print one JSON object on standard output: the parameters in force (`resolved`) and what
+    /// they mean (`implied`, metres and seconds).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The planner configuration in a file: its `[planner]` table, an empty one for a scenario or
@@ -112,6 +116,16 @@ pub fn run(a: Args) -> Result<()> {
         a.obstacle_sigma.is_finite() && a.obstacle_sigma >= 0.0,
         "--obstacle-sigma must be >= 0"
     );
-    print!("{}", report(&cfg, a.obstacle_sigma)?);
+    if a.json {
+        let v = serde_json::json!({
+            "obstacle_sigma_m": a.obstacle_sigma,
+            "derived_from_physical": cfg.physical.is_some(),
+            "resolved": cfg.resolved()?,
+            "implied": Implied::of(&cfg, a.obstacle_sigma)?,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        print!("{}", report(&cfg, a.obstacle_sigma)?);
+    }
     Ok(())
 }

@@ -22,11 +22,11 @@ pub struct Args {
     /// Blend knob xi in [0, 1], replacing the file's planner.xi.
     #[arg(long)]
     pub xi: Option<f64>,
-    /// Planner period (s).
-    #[arg(long, default_value_t = 1e-3)]
+    /// Planner period (s, or with a unit: 1ms).
+    #[arg(long, default_value = "1ms", value_parser = super::parse_secs)]
     pub dt: f64,
-    /// Give up after this long if the task is not done (s).
-    #[arg(long, default_value_t = 120.0)]
+    /// Give up after this long if the task is not done (s, or with a unit: 2m).
+    #[arg(long, default_value = "120", value_parser = super::parse_secs)]
     pub max_duration: f64,
 }
 

@@ -19,11 +19,11 @@ pub struct Args {
     /// Scenario whose task draws the nominal path in the 3D scene.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Period of the 3D scene updates (s).
-    #[arg(long, default_value_t = 0.05)]
+    /// Period of the 3D scene updates (s, or with a unit: 50ms).
+    #[arg(long, default_value = "0.05", value_parser = super::parse_secs)]
     pub scene_period: f64,
-    /// Stop after this many seconds.
-    #[arg(long)]
+    /// Stop after this long (s, or with a unit: 90s, 2m).
+    #[arg(long, value_parser = super::parse_secs)]
     pub duration: Option<f64>,
     /// Serve the channels live to Foxglove over WebSocket on this address too (Foxglove's
     /// usual one is 127.0.0.1:8765; port 0 takes a free port, named in the log).

@@ -21,8 +21,8 @@ pub struct Args {
     /// Playback speed (1 = as recorded).
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
-    /// Wait this long for the readers before starting (s).
-    #[arg(long, default_value_t = 1.0)]
+    /// Wait this long for the readers before starting (s, or with a unit: 500ms).
+    #[arg(long, default_value = "1", value_parser = super::parse_secs)]
     pub wait: f64,
     /// Play every channel to Foxglove over WebSocket on this address instead (Foxglove's
     /// usual one: 127.0.0.1:8765), rather than into the pipeline.

@@ -25,6 +25,9 @@ pub struct Args {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Print the points and their figures as JSON on standard output instead of the table.
+    #[arg(long)]
+    pub json: bool,
     /// Write table.md, points.json and pareto.svg into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -59,7 +62,11 @@ pub fn run(a: Args) -> Result<()> {
         "sweep finished (throughput: scenario-seconds simulated per wall second)"
     );
     let table = tune::table(&ev);
-    print!("{table}");
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&ev)?);
+    } else {
+        print!("{table}");
+    }
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir)?;
         crate::atomic_file::write(&dir.join("table.md"), table.as_bytes())?;
@@ -67,7 +74,7 @@ pub fn run(a: Args) -> Result<()> {
             &dir.join("points.json"),
             serde_json::to_string_pretty(&ev)?.as_bytes(),
         )?;
-        crate::atomic_file::write(&dir.join("pareto.svg"), tune::plot(&ev).as_bytes())?;
+        crate::atomic_file::write(&dir.join("pareto.svg"), tune::plot(&ev)?.as_bytes())?;
         tracing::info!("table, points and plot written to {}", dir.display());
     }
     Ok(())

@@ -11,9 +11,9 @@ use crate::ops::up::{self, LaunchFile, UpOptions};
 pub struct Args {
     /// Launch file (TOML); the built-in default when absent.
     pub launch: Option<PathBuf>,
-    /// Stop after this many seconds (otherwise: when the simulated cell finishes, or on
-    /// SIGINT/SIGTERM).
-    #[arg(long)]
+    /// Stop after this long (s, or with a unit: 90s, 2m; otherwise: when the simulated cell
+    /// finishes, or on SIGINT/SIGTERM).
+    #[arg(long, value_parser = super::parse_secs)]
     pub duration: Option<f64>,
     /// Run folder (recording, logs, summary); runs/<timestamp>/ when absent.
     #[arg(long)]

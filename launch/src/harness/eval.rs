@@ -214,7 +214,10 @@ pub fn evaluate_runs(
         .into_iter()
         .map(|j| (0, j))
         .collect();
-    run_jobs(&[suite], &jobs, threads, &|_| {})
+    let progress = super::progress::Progress::new("runs", jobs.len());
+    let runs = run_jobs(&[suite], &jobs, threads, &|n| progress.done(n));
+    progress.finish();
+    runs
 }
 
 /// One configuration on one scenario, over its seeds.

@@ -1,12 +1,17 @@
-//! Trace CSV and plots in the style of the paper's Figure 9 (SVG, no plotting dependency):
-//! nominal vs travelled path in XY, EE and hand positions over time, alpha over time.
+//! Trace CSV and plots in the style of the paper's Figure 9 (SVG through `plotters`, with ticks,
+//! grids and a legend under each chart): nominal vs travelled path in XY at equal scale, flange
+//! and hand positions, alpha and alpha_hat (eq. 9), the HMM state and the hand's gap to the arm
+//! over time, and the four together (`figure9.svg`).
 
 use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use plotters::prelude::*;
 
-use super::sim::{SimRun, TraceRow};
+use plotters::element::DashedPathElement;
+
+use super::sim::SimRun;
 use crate::atomic_file;
 
 /// The trace as CSV.
@@ -48,121 +53,176 @@ pub fn trace_csv(run: &SimRun) -> String {
     s
 }
 
-struct Plot {
-    svg: String,
-    x0: f64,
-    x1: f64,
-    y0: f64,
-    y1: f64,
+/// A curve: its name in the legend, colour, dash, and points (`None` lifts the pen).
+struct Series {
+    name: String,
+    color: RGBColor,
+    dashed: bool,
+    width: u32,
+    pts: Vec<Option<(f64, f64)>>,
 }
 
-const W: f64 = 640.0;
-const H: f64 = 360.0;
-const M: f64 = 48.0;
-
-impl Plot {
-    fn new(title: &str, xlabel: &str, ylabel: &str, x: (f64, f64), y: (f64, f64)) -> Self {
-        let pad = |(a, b): (f64, f64)| {
-            let d = ((b - a) * 0.05).max(1e-6);
-            (a - d, b + d)
-        };
-        let ((x0, x1), (y0, y1)) = (pad(x), pad(y));
-        let mut svg = format!(
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{H}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{}\" y=\"18\" text-anchor=\"middle\" font-size=\"14\">{title}</text>\n<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{xlabel}</text>\n<text x=\"14\" y=\"{}\" text-anchor=\"middle\" transform=\"rotate(-90 14 {})\">{ylabel}</text>\n<rect x=\"{M}\" y=\"{M}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"black\"/>\n",
-            W / 2.0,
-            W / 2.0,
-            H - 8.0,
-            H / 2.0,
-            H / 2.0,
-            W - 2.0 * M,
-            H - 2.0 * M
-        );
-        for (v, anchor, px, py) in [
-            (x0, "start", M, H - M + 14.0),
-            (x1, "end", W - M, H - M + 14.0),
-        ] {
-            let _ = writeln!(
-                svg,
-                "<text x=\"{px}\" y=\"{py}\" text-anchor=\"{anchor}\">{v:.2}</text>"
-            );
-        }
-        for (v, py) in [(y0, H - M), (y1, M + 10.0)] {
-            let _ = writeln!(
-                svg,
-                "<text x=\"{}\" y=\"{py}\" text-anchor=\"end\">{v:.2}</text>",
-                M - 4.0
-            );
-        }
+impl Series {
+    fn new(name: &str, color: RGBColor, pts: Vec<Option<(f64, f64)>>) -> Self {
         Self {
-            svg,
-            x0,
-            x1,
-            y0,
-            y1,
+            name: name.into(),
+            color,
+            dashed: false,
+            width: 2,
+            pts,
         }
     }
-
-    fn px(&self, x: f64, y: f64) -> (f64, f64) {
-        (
-            M + (x - self.x0) / (self.x1 - self.x0) * (W - 2.0 * M),
-            H - M - (y - self.y0) / (self.y1 - self.y0) * (H - 2.0 * M),
-        )
+    fn dashed(mut self) -> Self {
+        self.dashed = true;
+        self
     }
-
-    fn line(&mut self, pts: impl Iterator<Item = Option<(f64, f64)>>, colour: &str, dash: bool) {
-        let mut d = String::new();
-        let mut pen_up = true;
-        for p in pts {
+    fn width(mut self, w: u32) -> Self {
+        self.width = w;
+        self
+    }
+    /// The unbroken runs of points.
+    fn runs(&self) -> Vec<Vec<(f64, f64)>> {
+        let mut out = vec![Vec::new()];
+        for p in &self.pts {
             match p {
-                Some((x, y)) => {
-                    let (a, b) = self.px(x, y);
-                    let _ = write!(d, "{}{a:.1},{b:.1} ", if pen_up { "M" } else { "L" });
-                    pen_up = false;
-                }
-                None => pen_up = true,
+                Some(q) => out.last_mut().expect("one").push(*q),
+                None if !out.last().expect("one").is_empty() => out.push(Vec::new()),
+                None => {}
             }
         }
-        let dash = if dash {
-            " stroke-dasharray=\"6 4\""
-        } else {
-            ""
-        };
-        let _ = writeln!(
-            self.svg,
-            "<path d=\"{d}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\"{dash}/>"
-        );
+        out.retain(|r| !r.is_empty());
+        out
     }
+}
 
-    fn legend(&mut self, items: &[(&str, &str)]) {
-        for (i, (name, colour)) in items.iter().enumerate() {
-            let y = M + 14.0 + 16.0 * i as f64;
-            let x = W - M - 150.0;
-            let _ = writeln!(
-                self.svg,
-                "<line x1=\"{x}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"{colour}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{name}</text>",
-                x + 20.0,
-                x + 26.0,
-                y + 4.0
-            );
-        }
-    }
+const BLUE_: RGBColor = RGBColor(31, 119, 180);
+const ORANGE: RGBColor = RGBColor(255, 127, 14);
+const GREEN_: RGBColor = RGBColor(44, 160, 44);
+const RED_: RGBColor = RGBColor(214, 39, 40);
+const PURPLE: RGBColor = RGBColor(148, 103, 189);
+const GREY: RGBColor = RGBColor(200, 200, 200);
 
-    fn finish(mut self) -> String {
-        self.svg.push_str("</svg>\n");
-        self.svg
-    }
+type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
+
+fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("drawing a plot: {e:?}")
 }
 
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
-    v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    })
+    let (a, b) = v
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    if a > b {
+        return (0.0, 1.0);
+    }
+    let d = ((b - a) * 0.05).max(1e-3);
+    (a - d, b + d)
 }
 
-/// The three plots (XY path, positions over time, alpha over time).
-pub fn plots(run: &SimRun) -> [(String, String); 3] {
-    let tr: &[TraceRow] = &run.trace;
-    // XY: nominal path (dashed), travelled EE, hand.
+/// The legend in its own strip under the chart, so that it never covers a curve.
+fn legend(area: &Area, series: &[Series]) -> Result<()> {
+    let mut x = 60i32;
+    for s in series.iter().filter(|s| !s.name.is_empty()) {
+        let style = ShapeStyle::from(s.color).stroke_width(s.width);
+        if s.dashed {
+            area.draw(&DashedPathElement::new(
+                vec![(x, 12), (x + 26, 12)],
+                5,
+                3,
+                style,
+            ))
+            .map_err(pe)?;
+        } else {
+            area.draw(&PathElement::new(vec![(x, 12), (x + 26, 12)], style))
+                .map_err(pe)?;
+        }
+        area.draw(&Text::new(s.name.clone(), (x + 32, 5), ("sans-serif", 14)))
+            .map_err(pe)?;
+        x += 50 + 8 * s.name.chars().count() as i32;
+    }
+    Ok(())
+}
+
+/// A chart of `series` in `area`: ticks and a grid on both axes, the legend below. `equal`
+/// gives x and y the same scale (a path in the plane).
+fn chart(
+    area: &Area,
+    title: &str,
+    (xlabel, ylabel): (&str, &str),
+    (mut xs, mut ys): ((f64, f64), (f64, f64)),
+    equal: bool,
+    series: &[Series],
+) -> Result<()> {
+    let (plot, strip) = area.split_vertically(area.dim_in_pixel().1.saturating_sub(26));
+    let plot = plot.titled(title, ("sans-serif", 18)).map_err(pe)?;
+    let build = |xs: (f64, f64), ys: (f64, f64)| {
+        ChartBuilder::on(&plot)
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+    };
+    if equal {
+        let px = build(xs, ys).map_err(pe)?.plotting_area().dim_in_pixel();
+        (xs, ys) = equal_scale(xs, ys, px);
+    }
+    let mut ch = build(xs, ys).map_err(pe)?;
+    ch.configure_mesh()
+        .x_desc(xlabel)
+        .y_desc(ylabel)
+        .x_labels(10)
+        .y_labels(8)
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(pe)?;
+    for s in series {
+        let style = ShapeStyle::from(s.color).stroke_width(s.width);
+        for run in s.runs() {
+            if s.dashed {
+                ch.draw_series(DashedLineSeries::new(run, 6, 4, style))
+                    .map_err(pe)?;
+            } else {
+                ch.draw_series(LineSeries::new(run, style)).map_err(pe)?;
+            }
+        }
+    }
+    legend(&strip, series)
+}
+
+/// The ranges widened so that one unit is as many pixels across as up in a plotting area of
+/// `(w, h)` pixels: the narrower range grows about its centre.
+fn equal_scale(xs: (f64, f64), ys: (f64, f64), (w, h): (u32, u32)) -> ((f64, f64), (f64, f64)) {
+    let (w, h) = (w.max(1) as f64, h.max(1) as f64);
+    let (sx, sy) = ((xs.1 - xs.0) / w, (ys.1 - ys.0) / h);
+    let grow = |r: (f64, f64), half: f64| {
+        let c = 0.5 * (r.0 + r.1);
+        (c - half, c + half)
+    };
+    if sx > sy {
+        (xs, grow(ys, 0.5 * sx * h))
+    } else {
+        (grow(xs, 0.5 * sy * w), ys)
+    }
+}
+
+fn svg(w: u32, h: u32, draw: impl FnOnce(&Area) -> Result<()>) -> Result<String> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(pe)?;
+        draw(&root)?;
+        root.present().map_err(pe)?;
+    }
+    Ok(out)
+}
+
+/// The XY path: the nominal path (wide, grey, dashed) under the travelled flange, the hand.
+fn xy(area: &Area, run: &SimRun) -> Result<()> {
+    let tr = &run.trace;
     let xs = range(
         run.nominal_path
             .iter()
@@ -175,30 +235,114 @@ pub fn plots(run: &SimRun) -> [(String, String); 3] {
             .map(|p| p.y)
             .chain(tr.iter().map(|r| r.ee.y)),
     );
-    let mut xy = Plot::new("Path in the XY plane", "x (m)", "y (m)", xs, ys);
-    xy.line(
-        run.nominal_path.iter().map(|p| Some((p.x, p.y))),
-        "#555",
+    let inside = |h: &nalgebra::Vector3<f64>| {
+        h.x >= xs.0 - 0.2 && h.x <= xs.1 + 0.2 && h.y >= ys.0 - 0.2 && h.y <= ys.1 + 0.2
+    };
+    let series = [
+        // A wide light band under the measured path, so that it shows where the two coincide.
+        Series::new(
+            "nominal path",
+            GREY,
+            run.nominal_path.iter().map(|p| Some((p.x, p.y))).collect(),
+        )
+        .width(8),
+        Series::new(
+            "flange (measured)",
+            BLUE_,
+            tr.iter().map(|r| Some((r.ee.x, r.ee.y))).collect(),
+        ),
+        Series::new(
+            "hand (true)",
+            RED_,
+            tr.iter()
+                .map(|r| r.hand.filter(inside).map(|h| (h.x, h.y)))
+                .collect(),
+        ),
+    ];
+    chart(
+        area,
+        "Path in the XY plane (equal scale)",
+        ("x (m)", "y (m)"),
+        (xs, ys),
         true,
-    );
-    xy.line(tr.iter().map(|r| Some((r.ee.x, r.ee.y))), "#1f77b4", false);
-    xy.line(
-        tr.iter().map(|r| {
-            r.hand
-                .filter(|h| h.x >= xs.0 && h.x <= xs.1 && h.y >= ys.0 && h.y <= ys.1)
-                .map(|h| (h.x, h.y))
-        }),
-        "#d62728",
+        &series,
+    )
+}
+
+fn t_range(run: &SimRun) -> (f64, f64) {
+    (0.0, run.trace.last().map_or(1.0, |r| r.t.max(1e-3)))
+}
+
+/// alpha (the command's speed scale), alpha_hat (the HMM's demand, eq. 9) over time.
+fn alpha(area: &Area, run: &SimRun) -> Result<()> {
+    let tr = &run.trace;
+    let series = [
+        Series::new(
+            "alpha (speed scale)",
+            ORANGE,
+            tr.iter().map(|r| Some((r.t, r.alpha))).collect(),
+        ),
+        Series::new(
+            "alpha_hat (HMM, eq. 9)",
+            BLUE_,
+            tr.iter().map(|r| Some((r.t, r.alpha_hat))).collect(),
+        )
+        .dashed(),
+    ];
+    chart(
+        area,
+        "Speed scale",
+        ("t (s)", "alpha"),
+        (t_range(run), (-0.02, 1.05)),
         false,
-    );
-    xy.legend(&[
-        ("nominal", "#555"),
-        ("EE (measured)", "#1f77b4"),
-        ("hand (true)", "#d62728"),
-    ]);
-    // Positions over time.
-    let t_range = (0.0, tr.last().map_or(1.0, |r| r.t));
-    let all = range(
+        &series,
+    )
+}
+
+/// The HMM's state over time.
+fn hmm_state(area: &Area, run: &SimRun) -> Result<()> {
+    let tr = &run.trace;
+    let top = tr.iter().map(|r| r.state).max().unwrap_or(1).max(1) as f64;
+    let series = [Series::new(
+        "HMM state",
+        PURPLE,
+        tr.iter().map(|r| Some((r.t, r.state as f64))).collect(),
+    )];
+    chart(
+        area,
+        "HMM state (left-right)",
+        ("t (s)", "state"),
+        (t_range(run), (-0.2, top + 0.2)),
+        false,
+        &series,
+    )
+}
+
+/// The true hand's gap to the arm's surface over time.
+fn distance(area: &Area, run: &SimRun) -> Result<()> {
+    let tr = &run.trace;
+    let gap: Vec<Option<(f64, f64)>> = tr.iter().map(|r| r.arm.map(|(g, _)| (r.t, g))).collect();
+    let hi = gap
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .fold(0.1, f64::max)
+        .min(1.5);
+    let series = [Series::new("hand to arm (true, m)", RED_, gap)];
+    chart(
+        area,
+        "Hand to arm",
+        ("t (s)", "gap (m)"),
+        (t_range(run), (0.0, hi * 1.05)),
+        false,
+        &series,
+    )
+}
+
+/// Flange and hand positions over time.
+fn positions(area: &Area, run: &SimRun) -> Result<()> {
+    let tr = &run.trace;
+    let ys = range(
         tr.iter().flat_map(|r| [r.ee.x, r.ee.y, r.ee.z]).chain(
             tr.iter()
                 .filter_map(|r| r.hand)
@@ -206,67 +350,160 @@ pub fn plots(run: &SimRun) -> [(String, String); 3] {
                 .filter(|v| v.abs() < 2.0),
         ),
     );
-    let mut pos = Plot::new(
-        "EE and hand positions",
-        "t (s)",
-        "position (m)",
-        t_range,
-        all,
-    );
-    for (axis, colour) in [(0usize, "#1f77b4"), (1, "#2ca02c"), (2, "#9467bd")] {
-        pos.line(tr.iter().map(|r| Some((r.t, r.ee[axis]))), colour, false);
-        pos.line(
-            tr.iter().map(|r| r.hand.map(|h| (r.t, h[axis]))),
-            colour,
-            true,
+    let mut series = Vec::new();
+    for (axis, name, c) in [(0usize, "x", BLUE_), (1, "y", GREEN_), (2, "z", PURPLE)] {
+        series.push(Series::new(
+            &format!("flange {name}"),
+            c,
+            tr.iter().map(|r| Some((r.t, r.ee[axis]))).collect(),
+        ));
+        series.push(
+            Series::new(
+                &format!("hand {name}"),
+                c,
+                tr.iter()
+                    .map(|r| {
+                        r.hand
+                            .filter(|h| h.abs().max() < 2.0)
+                            .map(|h| (r.t, h[axis]))
+                    })
+                    .collect(),
+            )
+            .dashed(),
         );
     }
-    pos.legend(&[
-        ("x (EE solid, hand dashed)", "#1f77b4"),
-        ("y", "#2ca02c"),
-        ("z", "#9467bd"),
-    ]);
-    // Alpha.
-    let mut al = Plot::new("Speed scale alpha", "t (s)", "alpha", t_range, (0.0, 1.0));
-    al.line(tr.iter().map(|r| Some((r.t, r.alpha))), "#ff7f0e", false);
-    [
-        ("path_xy.svg".into(), xy.finish()),
-        ("positions.svg".into(), pos.finish()),
-        ("alpha.svg".into(), al.finish()),
-    ]
+    chart(
+        area,
+        "Flange (solid) and hand (dashed) positions",
+        ("t (s)", "position (m)"),
+        (t_range(run), ys),
+        false,
+        &series,
+    )
+}
+
+/// The plots of a run: (file name, SVG). `figure9.svg` puts the path beside alpha, the HMM
+/// state and the hand's distance over time, as the paper's Figure 9 does.
+pub fn plots(run: &SimRun) -> Result<Vec<(String, String)>> {
+    let one = |f: fn(&Area, &SimRun) -> Result<()>| svg(800, 460, |a| f(a, run));
+    let fig9 = svg(1400, 900, |root| {
+        let (left, right) = root.split_horizontally(620);
+        xy(&left, run)?;
+        let panels = right.split_evenly((3, 1));
+        alpha(&panels[0], run)?;
+        hmm_state(&panels[1], run)?;
+        distance(&panels[2], run)
+    })?;
+    Ok(vec![
+        ("path_xy.svg".into(), one(xy)?),
+        ("positions.svg".into(), one(positions)?),
+        ("alpha.svg".into(), one(alpha)?),
+        ("hmm_state.svg".into(), one(hmm_state)?),
+        ("distance.svg".into(), one(distance)?),
+        ("figure9.svg".into(), fig9),
+    ])
 }
 
 /// A scatter plot: `(x, y, highlighted)` points; highlighted ones are drawn large and red and
-/// joined in x order.
-pub fn scatter(title: &str, xlabel: &str, ylabel: &str, pts: &[(f64, f64, bool)]) -> String {
+/// joined in x order (a Pareto front).
+pub fn scatter(
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    pts: &[(f64, f64, bool)],
+) -> Result<String> {
     let xs = range(pts.iter().map(|p| p.0));
     let ys = range(pts.iter().map(|p| p.1));
-    let mut p = Plot::new(title, xlabel, ylabel, xs, ys);
     let mut front: Vec<(f64, f64)> = pts.iter().filter(|q| q.2).map(|q| (q.0, q.1)).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
-    p.line(front.iter().map(|&q| Some(q)), "#d62728", true);
-    for &(x, y, hi) in pts {
-        let (a, b) = p.px(x, y);
-        let (r, c) = if hi {
-            (5.0, "#d62728")
-        } else {
-            (3.0, "#1f77b4")
-        };
-        let _ = writeln!(
-            p.svg,
-            "<circle cx=\"{a:.1}\" cy=\"{b:.1}\" r=\"{r}\" fill=\"{c}\"/>"
-        );
-    }
-    p.legend(&[("Pareto front", "#d62728"), ("grid point", "#1f77b4")]);
-    p.finish()
+    svg(800, 500, |root| {
+        let series = [
+            Series::new(
+                "Pareto front",
+                RED_,
+                front.iter().map(|&q| Some(q)).collect(),
+            )
+            .dashed(),
+            Series::new("grid point", BLUE_, Vec::new()),
+        ];
+        chart(root, title, (xlabel, ylabel), (xs, ys), false, &series)?;
+        // The points, on the chart's own scale (its area is rebuilt the same way).
+        let (plot, _) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(26));
+        let plot = plot.titled(title, ("sans-serif", 18)).map_err(pe)?;
+        let mut ch = ChartBuilder::on(&plot)
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+            .map_err(pe)?;
+        ch.draw_series(pts.iter().map(|&(x, y, hi)| {
+            let (r, c) = if hi { (5, RED_) } else { (3, BLUE_) };
+            Circle::new((x, y), r, c.filled())
+        }))
+        .map_err(pe)?;
+        Ok(())
+    })
 }
 
 /// Write `trace.csv` and the plots into `dir`.
 pub fn write(run: &SimRun, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     atomic_file::write(&dir.join("trace.csv"), trace_csv(run).as_bytes())?;
-    for (name, svg) in plots(run) {
+    for (name, svg) in plots(run)? {
         atomic_file::write(&dir.join(name), svg.as_bytes())?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equal_scale_gives_a_metre_the_same_pixels_both_ways_and_keeps_the_data() {
+        let (xs, ys) = equal_scale((0.2, 0.8), (-0.1, 0.1), (600, 300));
+        let (sx, sy) = ((xs.1 - xs.0) / 600.0, (ys.1 - ys.0) / 300.0);
+        assert!((sx - sy).abs() < 1e-12);
+        assert!(xs.0 <= 0.2 && xs.1 >= 0.8 && ys.0 <= -0.1 && ys.1 >= 0.1);
+        let (xs, ys) = equal_scale((0.0, 0.1), (0.0, 1.0), (600, 300));
+        assert!(((xs.1 - xs.0) / 600.0 - (ys.1 - ys.0) / 300.0).abs() < 1e-12);
+        assert_eq!(ys, (0.0, 1.0));
+    }
+
+    #[test]
+    fn a_run_gives_six_plots_with_ticks_grids_and_legends() {
+        let (sc, dir) = nodes::load_scenario(None).unwrap();
+        let run =
+            super::super::sim::run(&sc, &dir, &super::super::sim::SimOptions::default()).unwrap();
+        let plots = plots(&run).unwrap();
+        let names: Vec<&str> = plots.iter().map(|p| p.0.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "path_xy.svg",
+                "positions.svg",
+                "alpha.svg",
+                "hmm_state.svg",
+                "distance.svg",
+                "figure9.svg"
+            ]
+        );
+        let get = |n: &str| plots.iter().find(|p| p.0 == n).unwrap().1.as_str();
+        for (n, svg) in &plots {
+            assert!(svg.starts_with("<svg") && svg.contains("<polyline"), "{n}");
+            // Ticks: more labels than the two extremes.
+            assert!(svg.matches("<text").count() >= 10, "{n}");
+        }
+        for l in ["nominal path", "flange (measured)", "hand (true)"] {
+            assert!(get("path_xy.svg").contains(l), "{l}");
+        }
+        for l in [
+            "alpha (speed scale)",
+            "alpha_hat (HMM, eq. 9)",
+            "HMM state",
+            "hand to arm (true, m)",
+        ] {
+            assert!(get("figure9.svg").contains(l), "{l}");
+        }
+    }
 }

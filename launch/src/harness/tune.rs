@@ -21,7 +21,6 @@
 //! raw `gamma`, GMM deviations, `chi` and dynamics.
 
 use std::collections::BTreeMap;
-use std::io::Write as _;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
@@ -227,7 +226,7 @@ pub fn mark_pareto(points: &mut [Evaluated]) {
     }
 }
 
-/// Sweep `points` over `suite` on `threads` threads, printing a progress bar to stderr. The
+/// Sweep `points` over `suite` on `threads` threads, showing its progress on stderr. The
 /// work is split into one job per (point, scenario, seed), handed to whichever thread is free,
 /// so both cores stay busy until the last job.
 pub fn sweep(
@@ -260,25 +259,10 @@ pub fn sweep(
                 .map(move |j| (g, j))
         })
         .collect();
-    let start = std::time::Instant::now();
-    let total = jobs.len();
-    let progress = |n: usize| {
-        let el = start.elapsed().as_secs_f64();
-        let left = el / n as f64 * (total - n) as f64;
-        let w = 30;
-        let filled = n * w / total;
-        eprint!(
-            "\r[{}{}] {n}/{total} runs, {:.0} s elapsed, {:.0} s left   ",
-            "#".repeat(filled),
-            ".".repeat(w - filled),
-            el,
-            left
-        );
-        let _ = std::io::stderr().flush();
-    };
+    let progress = super::progress::Progress::new("runs", jobs.len());
     let refs: Vec<&[(PathBuf, Scenario)]> = suites.iter().map(|s| s.as_slice()).collect();
-    let runs = eval::run_jobs(&refs, &jobs, threads, &progress)?;
-    eprintln!();
+    let runs = eval::run_jobs(&refs, &jobs, threads, &|n| progress.done(n))?;
+    progress.finish();
     let per_point = suite.len() * seeds as usize;
     let mut out = Vec::with_capacity(points.len());
     for (p, chunk) in points.iter().zip(runs.chunks(per_point.max(1))) {
@@ -330,7 +314,7 @@ pub fn table(ev: &[Evaluated]) -> String {
 }
 
 /// Scatter plot (SVG) of rho against time overhead, the front highlighted.
-pub fn plot(ev: &[Evaluated]) -> String {
+pub fn plot(ev: &[Evaluated]) -> Result<String> {
     super::report::scatter(
         "Safety against productivity",
         "task-time overhead (%)",

@@ -431,7 +431,8 @@ mod tests {
             .collect();
         assert_eq!(names[0], (FRAME, CAMERA_FRAME));
         assert_eq!(names[1], (FRAME, LINK_FRAMES[0]));
-        assert_eq!(names[7], (LINK_FRAMES[6], FLANGE_FRAME));
+        assert_eq!(names[7], (LINK_FRAMES[5], LINK_FRAMES[6]));
+        assert_eq!(names[8], (LINK_FRAMES[6], FLANGE_FRAME));
         assert_eq!(*names.last().unwrap(), (FRAME, HAND_FRAME));
         // Composing the chain gives the flange pose of the kinematics.
         let iso = |t: &fg::FrameTransform| {
@@ -441,7 +442,7 @@ mod tests {
                 UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z)),
             )
         };
-        let chain = f.transforms[1..8]
+        let chain = f.transforms[1..9]
             .iter()
             .fold(Isometry3::identity(), |acc, t| acc * iso(t));
         let flange = panda::kinematics::flange_pose(&panda::kinematics::Joints::from_row_slice(&q));
