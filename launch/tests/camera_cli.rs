@@ -61,6 +61,16 @@ fn render_detect_and_play_a_recorded_directory() {
     assert_eq!(rows.lines().count(), 121);
     assert!(rows.contains("frame_000060.png,,undecodable"));
     let report: serde_json::Value = serde_json::from_slice(&o.stderr).unwrap();
+    // --json: the same summary alone, on stdout.
+    let o = hrc()
+        .args(["camera", "detect", "--json", "--scenario"])
+        .arg(scenario())
+        .arg(&frames)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let printed: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(printed["counters"], report["counters"]);
     let c = &report["counters"];
     assert_eq!(c["frames"], 120);
     assert_eq!(c["bad_frames"], 1);

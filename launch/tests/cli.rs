@@ -207,3 +207,24 @@ fn up_into_a_folder_that_holds_a_recording_is_refused_and_writes_nothing() {
         b"an earlier run"
     );
 }
+
+#[test]
+fn durations_take_seconds_or_a_unit_and_a_bad_one_is_named() {
+    for (args, flag) in [
+        (vec!["up", "--duration", "2x"], "--duration"),
+        (vec!["record", "--scene-period=-1"], "--scene-period"),
+        (vec!["replay", "x.mcap", "--wait", "soon"], "--wait"),
+    ] {
+        let o = hrc().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(flag), "{args:?}: {err}");
+    }
+    let o = hrc().args(["up", "--duration", "2x"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("15s, 50ms, 2m"));
+    // A unit is as good as seconds: the planner open loop with a 5 ms period for 2 s.
+    let o = hrc()
+        .args(["plan", "--dt", "5ms", "--max-duration", "2s"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
