@@ -277,7 +277,7 @@ fn replay_serves_a_recording_to_a_foxglove_websocket_client() {
     assert!(c.server_name.starts_with("hrc replay"), "{}", c.server_name);
     assert_eq!(
         c.channels.len(),
-        11,
+        launch::ops::encode::channels().len(),
         "every recorded channel: {:?}",
         c.channels.keys()
     );

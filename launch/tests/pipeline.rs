@@ -771,6 +771,53 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
     assert!(skipped * 100 <= frames, "perception fell behind: {line}");
     assert_eq!(number_after(line, "degenerate: "), 0, "{line}");
 
+    // Camera frames in the recording, rate-limited (the launch file's default 2 a second), as
+    // PNG of the camera's size, each with the calibration of the scenario's intrinsics.
+    {
+        use foxglove::Decode;
+        let sc = sim_robot::scenario::Scenario::load(
+            &root().join("launch/scenarios/rendered_camera.toml"),
+        )
+        .unwrap();
+        let k = sc.vision.intrinsics;
+        let bytes = std::fs::read(out.join("run.mcap")).unwrap();
+        let (mut images, mut calibrations) = (Vec::new(), 0);
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            match m.channel.topic.as_str() {
+                "/camera/image" => images.push((
+                    m.log_time,
+                    foxglove::messages::CompressedImage::decode(&m.data[..]).unwrap(),
+                )),
+                "/camera/calibration" => {
+                    let c = foxglove::messages::CameraCalibration::decode(&m.data[..]).unwrap();
+                    assert_eq!(
+                        (c.width, c.height, c.k[0], c.k[2]),
+                        (k.width, k.height, k.fx, k.cx)
+                    );
+                    assert_eq!(c.frame_id, "camera");
+                    calibrations += 1;
+                }
+                _ => {}
+            }
+        }
+        assert!(
+            images.len() >= 10 && images.len() <= 2 * 14 + 2,
+            "{} frames",
+            images.len()
+        );
+        assert_eq!(calibrations, images.len());
+        assert!(
+            images.windows(2).all(|w| w[1].0 - w[0].0 >= 450_000_000),
+            "at most 2 a second"
+        );
+        let (_, img) = &images[images.len() / 2];
+        assert_eq!(img.format, "png");
+        let dec = png::Decoder::new(std::io::Cursor::new(img.data.to_vec()));
+        let info = dec.read_info().unwrap();
+        assert_eq!((info.info().width, info.info().height), (k.width, k.height));
+    }
+
     // Every recorded marker is one of those detections, and the track follows the true hand.
     let rec = Recording::load(&out.join("run.mcap")).unwrap();
     assert_eq!(rec.markers.len() as u64, observations);

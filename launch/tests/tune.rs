@@ -99,7 +99,10 @@ fn params_prints_the_implied_distances() {
     let o = hrc().args(["params", "--json"]).output().unwrap();
     assert!(o.status.success());
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!((v["implied"]["half_speed_across_m"].as_f64().unwrap() - 0.14).abs() < 5e-4, "{v:#}");
+    assert!(
+        (v["implied"]["half_speed_across_m"].as_f64().unwrap() - 0.14).abs() < 5e-4,
+        "{v:#}"
+    );
     assert!(v["resolved"]["gamma"].is_number(), "{v:#}");
     let o = hrc().arg("params").output().unwrap();
     assert!(o.status.success());
@@ -153,7 +156,10 @@ fn tune_writes_a_table_points_and_a_plot() {
     assert_eq!(printed.as_array().unwrap().len(), 2);
     assert!(printed[0]["row"]["rho_pct"].is_number() || printed[0]["row"]["rho_pct"].is_null());
     // Off a terminal the progress is log lines, not a bar redrawn with carriage returns.
-    assert!(!o.stderr.contains(&b'\r'), "a progress bar in a redirected log");
+    assert!(
+        !o.stderr.contains(&b'\r'),
+        "a progress bar in a redirected log"
+    );
     let odd = Scenario::load_suite(&suite).unwrap().len().div_ceil(2);
     assert!(
         String::from_utf8_lossy(&o.stderr).contains(&format!("{0}/{0} runs", 2 * odd)),

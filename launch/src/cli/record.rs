@@ -32,6 +32,10 @@ pub struct Args {
     /// Attach a file to the recording (repeatable): the scenario, a launch file, a config.
     #[arg(long, value_name = "FILE")]
     pub attach: Vec<PathBuf>,
+    /// Record camera frames (when the camera path publishes them) at most this many a second,
+    /// as PNG with the camera's calibration (the scenario's intrinsics); 0: none.
+    #[arg(long, default_value_t = 0.0)]
+    pub camera_fps: f64,
     /// Make an interrupted recording (`run.mcap.part`) readable: every finished chunk into a
     /// complete MCAP file (`--out`, or the name without `.part`), then exit.
     #[arg(long, value_name = "FILE.mcap.part")]
@@ -70,6 +74,11 @@ pub fn run(a: Args) -> Result<()> {
         a.scene_period.is_finite() && a.scene_period > 0.0,
         "--scene-period must be positive"
     );
+    anyhow::ensure!(
+        a.camera_fps.is_finite() && (0.0..=60.0).contains(&a.camera_fps),
+        "--camera-fps must be in [0, 60], got {}",
+        a.camera_fps
+    );
     let out = match a.out {
         Some(o) => o,
         None => record::default_out(&std::env::current_dir()?),
@@ -86,6 +95,7 @@ pub fn run(a: Args) -> Result<()> {
         duration_s: a.duration,
         live: a.live,
         attach: a.attach,
+        camera_fps: a.camera_fps,
     })?;
     Ok(())
 }

@@ -80,6 +80,10 @@ pub mod ch {
     pub const TF: usize = 9;
     /// `/log`.
     pub const LOG: usize = 10;
+    /// `/camera/image`.
+    pub const IMAGE: usize = 11;
+    /// `/camera/calibration`.
+    pub const CALIBRATION: usize = 12;
 }
 
 /// The pipeline topics with a JSON channel, in channel order: schema name and topic.
@@ -136,7 +140,64 @@ pub fn channels() -> Vec<ChannelSpec> {
     out.push(protobuf("/viz/scene", fg::SceneUpdate::get_schema()));
     out.push(protobuf("/tf", fg::FrameTransforms::get_schema()));
     out.push(protobuf("/log", fg::Log::get_schema()));
+    out.push(protobuf("/camera/image", fg::CompressedImage::get_schema()));
+    out.push(protobuf(
+        "/camera/calibration",
+        fg::CameraCalibration::get_schema(),
+    ));
     out
+}
+
+/// Camera frames into a recording: at most one every `period_ns`, as PNG, each with the
+/// camera's calibration.
+#[derive(Debug, Clone)]
+pub struct CameraFrames {
+    /// Least time between two recorded frames (ns).
+    pub period_ns: u64,
+    /// The camera's intrinsics (the calibration written beside each frame).
+    pub intrinsics: vision::Intrinsics,
+    last: Option<u64>,
+}
+
+impl CameraFrames {
+    /// At most `fps` frames a second of a camera with `intrinsics`.
+    pub fn new(fps: f64, intrinsics: vision::Intrinsics) -> Self {
+        Self {
+            period_ns: (1e9 / fps.max(1e-3)) as u64,
+            intrinsics,
+            last: None,
+        }
+    }
+}
+
+/// An 8-bit grey image as PNG.
+pub fn png_grey(width: u32, height: u32, pixels: &[u8]) -> Result<Vec<u8>, png::EncodingError> {
+    let mut out = Vec::with_capacity(pixels.len() / 2);
+    let mut e = png::Encoder::new(&mut out, width, height);
+    e.set_color(png::ColorType::Grayscale);
+    e.set_depth(png::BitDepth::Eight);
+    e.set_compression(png::Compression::Fast);
+    let mut w = e.write_header()?;
+    w.write_image_data(pixels)?;
+    w.finish()?;
+    Ok(out)
+}
+
+/// The calibration message of `k` (plumb-bob distortion: OpenCV's k1, k2, p1, p2, k3).
+pub fn calibration(t_ns: u64, k: &vision::Intrinsics) -> fg::CameraCalibration {
+    fg::CameraCalibration {
+        timestamp: stamp(t_ns),
+        frame_id: crate::ops::scene::CAMERA_FRAME.into(),
+        width: k.width,
+        height: k.height,
+        distortion_model: "plumb_bob".into(),
+        d: k.distortion.to_vec(),
+        k: vec![k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: vec![
+            k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ],
+    }
 }
 
 /// Wall clock minus monotonic clock now (ns): what the recorder adds to a monotonic stamp.
@@ -160,6 +221,7 @@ pub struct RunEncoder {
     last_hand: Option<[f64; 3]>,
     last_q: Option<[f64; 7]>,
     n_state: u64,
+    camera: Option<CameraFrames>,
 }
 
 impl RunEncoder {
@@ -183,6 +245,53 @@ impl RunEncoder {
             last_hand: None,
             last_q: None,
             n_state: 0,
+            camera: None,
+        }
+    }
+
+    /// Record camera frames too (rate-limited).
+    pub fn with_camera(mut self, camera: CameraFrames) -> Self {
+        self.camera = Some(camera);
+        self
+    }
+
+    /// Whether a camera frame taken at `now` would be recorded.
+    pub fn wants_frame(&self, now: u64) -> bool {
+        self.camera.as_ref().is_some_and(|c| {
+            c.last
+                .is_none_or(|l| now.saturating_sub(l) + c.period_ns / 20 >= c.period_ns)
+        })
+    }
+
+    /// A camera frame (grey, `width × height`), taken at `at`: recorded as PNG with the
+    /// calibration when one is due.
+    pub fn frame(&mut self, h: &msgs::frames::FrameHeader, pixels: &[u8], at: u64) {
+        if !self.wants_frame(at) || pixels.len() != (h.width * h.height) as usize {
+            return;
+        }
+        let Some(cam) = self.camera.as_mut() else {
+            return;
+        };
+        cam.last = Some(at);
+        let intrinsics = cam.intrinsics;
+        let exposed = self.wall(h.header.at(Stage::Capture).unwrap_or(at));
+        let Ok(data) = png_grey(h.width, h.height, pixels) else {
+            return;
+        };
+        let img = fg::CompressedImage {
+            timestamp: stamp(exposed),
+            frame_id: crate::ops::scene::CAMERA_FRAME.into(),
+            data: data.into(),
+            format: "png".into(),
+        };
+        let t = self.wall(at);
+        let mut buf = Vec::with_capacity(img.data.len() + 64);
+        if img.encode(&mut buf).is_ok() {
+            self.sinks.send(ch::IMAGE, t, exposed, buf);
+        }
+        let mut buf = Vec::with_capacity(256);
+        if calibration(exposed, &intrinsics).encode(&mut buf).is_ok() {
+            self.sinks.send(ch::CALIBRATION, t, exposed, buf);
         }
     }
 
@@ -402,6 +511,35 @@ mod tests {
             s.see(q);
         }
         assert_eq!((s.count, s.gaps, s.restarts), (8, 1, 1));
+    }
+
+    #[test]
+    fn camera_frames_are_rate_limited_png_with_their_calibration() {
+        let k = sim_robot::imaging::VisionConfig::default().intrinsics;
+        let mut enc =
+            RunEncoder::new(Sinks::default(), None, 0.05, 0).with_camera(CameraFrames::new(2.0, k));
+        assert!(enc.wants_frame(1_000));
+        let h = msgs::frames::FrameHeader {
+            width: 4,
+            height: 2,
+            ..Default::default()
+        };
+        enc.frame(&h, &[0, 10, 20, 30, 40, 50, 60, 70], 1_000_000_000);
+        assert!(!enc.wants_frame(1_200_000_000), "0.2 s later: not yet");
+        assert!(enc.wants_frame(1_500_000_000), "0.5 s later at 2 a second");
+        // A frame whose pixels do not match its size is not recorded (and not counted).
+        enc.frame(&h, &[0; 3], 1_500_000_000);
+        assert!(enc.wants_frame(1_500_000_000));
+        let png = png_grey(4, 2, &[0, 10, 20, 30, 40, 50, 60, 70]).unwrap();
+        let mut r = png::Decoder::new(std::io::Cursor::new(png))
+            .read_info()
+            .unwrap();
+        let mut buf = vec![0; r.output_buffer_size().unwrap()];
+        r.next_frame(&mut buf).unwrap();
+        assert_eq!(buf, [0, 10, 20, 30, 40, 50, 60, 70]);
+        let c = calibration(5, &k);
+        assert_eq!((c.k[0], c.k[4], c.k[2], c.k[5]), (k.fx, k.fy, k.cx, k.cy));
+        assert_eq!((c.p[0], c.p[3], c.p[10]), (k.fx, 0.0, 1.0));
     }
 
     /// Every field of a record is in its channel's schema, with the JSON type it is written as.

@@ -16,7 +16,7 @@ use msgs::clock::now_ns;
 use msgs::ipc::{Ipc, MAX_BUFFER, Message, Sub};
 use msgs::topics;
 
-use crate::ops::encode::{RunEncoder, TopicStats, channels, wall_offset_now};
+use crate::ops::encode::{CameraFrames, RunEncoder, TopicStats, channels, wall_offset_now};
 use crate::ops::scene::SceneModel;
 use crate::ops::sink::{Attachment, LiveSink, McapSink, Sinks};
 
@@ -40,6 +40,9 @@ pub struct RecordOptions {
     pub live: Option<SocketAddr>,
     /// Files to attach to the recording.
     pub attach: Vec<PathBuf>,
+    /// Record camera frames (`camera/frames`, when the camera path is on) at most this often
+    /// (per second; 0: none), as PNG with the camera's calibration (the scenario's intrinsics).
+    pub camera_fps: f64,
 }
 
 struct Subs {
@@ -51,10 +54,13 @@ struct Subs {
     state: Sub<msgs::RobotState>,
     truth: Sub<msgs::GroundTruth>,
     log: Sub<msgs::LogLine>,
+    frames: Option<msgs::frames::FrameSub>,
+    pixels: Vec<u8>,
+    skipped: u64,
 }
 
 impl Subs {
-    fn new(ipc: &Ipc) -> Result<Self> {
+    fn new(ipc: &Ipc, frames: bool) -> Result<Self> {
         Ok(Self {
             markers: ipc.subscriber(topics::MARKERS, MAX_BUFFER, false)?,
             obstacle: ipc.subscriber(topics::OBSTACLE, MAX_BUFFER, false)?,
@@ -64,11 +70,16 @@ impl Subs {
             state: ipc.subscriber(topics::STATE, MAX_BUFFER, false)?,
             truth: ipc.subscriber(topics::GROUND_TRUTH, MAX_BUFFER, false)?,
             log: ipc.subscriber(topics::LOG, MAX_BUFFER, false)?,
+            frames: frames
+                .then(|| msgs::frames::FrameSub::new(ipc))
+                .transpose()?,
+            pixels: Vec::with_capacity(msgs::frames::MAX_FRAME_BYTES),
+            skipped: 0,
         })
     }
 
     /// Everything waiting, into the encoder.
-    fn drain(&self, enc: &mut RunEncoder) -> Result<()> {
+    fn drain(&mut self, enc: &mut RunEncoder) -> Result<()> {
         fn each<T: Message>(sub: &Sub<T>, mut f: impl FnMut(&T, u64)) -> Result<()> {
             while let Some(m) = sub.receive()? {
                 f(&m, now_ns());
@@ -83,6 +94,13 @@ impl Subs {
         each(&self.state, |m, t| enc.state(m, t))?;
         each(&self.truth, |m, t| enc.truth(m, t))?;
         each(&self.log, |m, _| enc.log(m))?;
+        // A frame only when one is due: the newest, copied out of shared memory.
+        if let Some(f) = &self.frames
+            && enc.wants_frame(now_ns())
+            && let Some(h) = f.latest(&mut self.pixels, &mut self.skipped)?
+        {
+            enc.frame(&h, &self.pixels, now_ns());
+        }
         Ok(())
     }
 }
@@ -137,7 +155,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
         .map(|p| Attachment::read(p))
         .collect::<Result<Vec<_>>>()?;
     let ipc = Ipc::new("recorder", &opts.prefix)?;
-    let subs = Subs::new(&ipc)?;
+    let mut subs = Subs::new(&ipc, opts.camera_fps > 0.0)?;
     let out = free_name(&opts.out);
     if out != opts.out {
         tracing::warn!(
@@ -160,6 +178,13 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
         .transpose()?;
     let created = wall_offset_now();
     let mut enc = RunEncoder::new(sinks, scene, opts.scene_period_s, created);
+    if opts.camera_fps > 0.0 {
+        let intrinsics = opts.scenario.as_ref().map_or_else(
+            || sim_robot::imaging::VisionConfig::default().intrinsics,
+            |sc| sc.vision.intrinsics,
+        );
+        enc = enc.with_camera(CameraFrames::new(opts.camera_fps, intrinsics));
+    }
     let start = now_ns();
     msgs::health::ready("recording");
     let mut running = true;

@@ -92,6 +92,10 @@ pub struct LaunchFile {
     /// (`ws://127.0.0.1:8765` by default; `""` for no live view).
     #[serde(default = "default_live")]
     pub live: String,
+    /// Camera frames into the recording, at most this many a second, when the camera path is
+    /// on (a rendered or real camera); 0 for none.
+    #[serde(default = "default_camera_fps")]
+    pub camera_fps: f64,
     /// SIGTERM → SIGKILL grace (s).
     #[serde(default = "default_stop_timeout")]
     pub stop_timeout_s: f64,
@@ -104,6 +108,9 @@ fn default_prefix() -> String {
 }
 fn yes() -> bool {
     true
+}
+fn default_camera_fps() -> f64 {
+    2.0
 }
 fn default_live() -> String {
     crate::ops::record::DEFAULT_LIVE.into()
@@ -124,6 +131,9 @@ impl LaunchFile {
         }
         if !(f.scene_period_s.is_finite() && f.scene_period_s > 0.0) {
             bail!("{name}: scene_period_s must be positive");
+        }
+        if !(f.camera_fps.is_finite() && (0.0..=60.0).contains(&f.camera_fps)) {
+            bail!("{name}: camera_fps must be in [0, 60]");
         }
         if !(f.stop_timeout_s.is_finite() && f.stop_timeout_s > 0.0) {
             bail!("{name}: stop_timeout_s must be positive");
@@ -375,6 +385,8 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
             sc_path.display().to_string(),
             "--scene-period".into(),
             file.scene_period_s.to_string(),
+            "--camera-fps".into(),
+            file.camera_fps.to_string(),
         ];
         // A restarted recorder serves the view again (its predecessor's port is free).
         if let Some(a) = live {
