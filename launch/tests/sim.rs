@@ -287,6 +287,11 @@ fn eval_prints_a_row_per_controller_and_xi() {
             .all(|r| r["runs"] == n && r["limit_violations"] == 0),
         "{rows:?}"
     );
+    // Its progress, off a terminal: log lines (each configuration's last one says all its runs
+    // are done), no bar of carriage returns.
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.matches(&format!("{n}/{n} runs")).count(), 3, "{err}");
+    assert!(!o.stderr.contains(&b'\r'));
 }
 
 /// Distance from `p` to the sampled nominal path (m).
