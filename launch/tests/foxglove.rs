@@ -300,6 +300,20 @@ fn replay_serves_a_recording_to_a_foxglove_websocket_client() {
     assert!(sp["alpha"].is_number());
     // The frames keep the recording's (wall-clock) log times.
     assert!(got["/tf"].log_time > 1_700_000_000_000_000_000);
+    // A viewer from before the protocol's rename, offering only `foxglove.websocket.v1`, is
+    // answered under that name and gets the same frames.
+    let mut old = common::Client::connect_offering(
+        &addr,
+        "foxglove.websocket.v1",
+        "foxglove.websocket.v1",
+        Duration::from_secs(10),
+        &["/tf"],
+    )
+    .unwrap();
+    old.subscribe(&["/tf"]);
+    let tf = old.one_of_each(&["/tf"], Duration::from_secs(20)).unwrap();
+    let tf = fg::FrameTransforms::decode(&tf["/tf"].data[..]).unwrap();
+    assert!(tf.transforms.iter().any(|t| t.child_frame_id == "camera"));
     let _ = Command::new("kill")
         .args(["-TERM", &child.0.id().to_string()])
         .status();

@@ -18,3 +18,4 @@ pub mod scene;
 pub mod serve;
 pub mod sink;
 pub mod up;
+pub mod ws_front;

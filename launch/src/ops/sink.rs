@@ -186,12 +186,15 @@ pub struct LiveSink {
     /// The server holds only a weak reference to its context: it lives here.
     _ctx: Arc<foxglove::Context>,
     channels: Vec<Arc<foxglove::RawChannel>>,
+    /// Where viewers connect: the protocol under both its names ([`crate::ops::ws_front`]).
+    front: Option<crate::ops::ws_front::Front>,
     server: Option<foxglove::WebSocketServerHandle>,
     addr: std::net::SocketAddr,
 }
 
 impl LiveSink {
-    /// Serve `channels` on `addr` (`127.0.0.1:8765`; port 0 takes a free one).
+    /// Serve `channels` on `addr` (`127.0.0.1:8765`; port 0 takes a free one). The SDK's server
+    /// listens on a loopback port of its own, behind the front on `addr`.
     pub fn serve(addr: std::net::SocketAddr, channels: &[ChannelSpec], name: &str) -> Result<Self> {
         let ctx = foxglove::Context::new();
         let raw = channels
@@ -208,16 +211,23 @@ impl LiveSink {
                     .with_context(|| format!("live channel {}", c.topic))
             })
             .collect::<Result<Vec<_>>>()?;
+        // The front's socket first: a taken address fails before the server starts.
+        let listener = std::net::TcpListener::bind(addr)
+            .with_context(|| format!("serving the live view on {addr}"))?;
         let server = ctx
             .websocket_server()
             .name(name)
-            .bind(addr.ip().to_string(), addr.port())
+            .bind("127.0.0.1", 0)
             .start_blocking()
+            .context("starting the live view's server")?;
+        let backend = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let front = crate::ops::ws_front::Front::start(listener, backend)
             .with_context(|| format!("serving the live view on {addr}"))?;
-        let addr = std::net::SocketAddr::new(addr.ip(), server.port());
+        let addr = front.addr();
         Ok(Self {
             _ctx: ctx,
             channels: raw,
+            front: Some(front),
             server: Some(server),
             addr,
         })
@@ -244,6 +254,7 @@ impl LiveSink {
 
 impl Drop for LiveSink {
     fn drop(&mut self) {
+        drop(self.front.take());
         if let Some(s) = self.server.take() {
             // Dropping the shutdown handle closes the clients' connections at once.
             drop(s.stop());

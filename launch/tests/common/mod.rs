@@ -1,6 +1,6 @@
 //! A minimal client of Foxglove's WebSocket protocol v1 for the live-view tests: what Foxglove
 //! does when it opens a connection — offer the subprotocols (`foxglove.websocket.v1` and its new
-//! name `foxglove.sdk.v1`, the same protocol, which the foxglove SDK's server answers), read
+//! name `foxglove.sdk.v1`, the same protocol; or the old name alone, as older viewers do), read
 //! `serverInfo` and `advertise`, subscribe to channels by topic, and read their binary message
 //! frames (opcode 1, subscription id, log time, payload).
 
@@ -44,17 +44,32 @@ impl Client {
     /// Connect to `ws://addr` (retrying until `within`), read the server's info and its
     /// channels (until `want` topics are advertised).
     pub fn connect(addr: &str, within: Duration, want: &[&str]) -> Result<Self, String> {
+        Self::connect_offering(
+            addr,
+            "foxglove.websocket.v1, foxglove.sdk.v1",
+            "foxglove.sdk.v1",
+            within,
+            want,
+        )
+    }
+
+    /// As [`Client::connect`], offering the subprotocols `offer` and expecting `answer`.
+    pub fn connect_offering(
+        addr: &str,
+        offer: &str,
+        answer: &str,
+        within: Duration,
+        want: &[&str],
+    ) -> Result<Self, String> {
         let t = Instant::now();
         let ws = loop {
             let mut req = format!("ws://{addr}").into_client_request().unwrap();
-            req.headers_mut().insert(
-                "Sec-WebSocket-Protocol",
-                "foxglove.websocket.v1, foxglove.sdk.v1".parse().unwrap(),
-            );
+            req.headers_mut()
+                .insert("Sec-WebSocket-Protocol", offer.parse().unwrap());
             match tungstenite::connect(req) {
                 Ok((ws, resp)) => {
                     let proto = resp.headers().get("Sec-WebSocket-Protocol").cloned();
-                    if proto.as_ref().and_then(|p| p.to_str().ok()) != Some("foxglove.sdk.v1") {
+                    if proto.as_ref().and_then(|p| p.to_str().ok()) != Some(answer) {
                         return Err(format!("subprotocol answered: {proto:?}"));
                     }
                     break ws;
