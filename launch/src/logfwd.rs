@@ -77,9 +77,7 @@ fn line(process: &str, event: &Event<'_>) -> msgs::LogLine {
         text.0.trim_start(),
     );
     l.mono_ns = msgs::clock::now_ns();
-    l.wall_ns = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64);
+    l.wall_ns = msgs::clock::wall_ns();
     l
 }
 

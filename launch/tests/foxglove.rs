@@ -131,44 +131,20 @@ fn sim_mcap_records_the_run_on_the_wall_clock_and_changes_nothing_in_it() {
         "recorded min gap {min} vs metrics {m}"
     );
     // The official reader: every JSON message valid under its schema, the scenario attached.
-    let py = Command::new("python3")
-        .arg(root().join("launch/tests/check_mcap.py"))
-        .arg(file)
-        .output();
-    match py {
-        Ok(o) if o.status.success() => {
-            let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-            assert_eq!(v["attachments"], serde_json::json!(["scenario.toml"]));
-            assert_eq!(
-                v["metadata"]["hrc.sim"]["passed"],
-                with["passed"].to_string()
-            );
-            if v["schemas_checked"] == true {
-                assert!(
-                    v["channels"]["/hrc/planner/setpoint"]["validated"]
-                        .as_u64()
-                        .unwrap()
-                        > 100
-                );
-            } else {
-                assert!(
-                    std::env::var_os("HRC_REQUIRE_PYTHON_MCAP").is_none(),
-                    "jsonschema missing"
-                );
-            }
-        }
-        other => {
-            let why = format!("{other:?}");
-            assert!(
-                std::env::var_os("HRC_REQUIRE_PYTHON_MCAP").is_none(),
-                "the Python mcap check is required but failed: {why}"
-            );
-            eprintln!("skipping the Python mcap check: {why}");
+    if let Some(v) = common::python_check(file) {
+        assert_eq!(v["attachments"], serde_json::json!(["scenario.toml"]));
+        assert_eq!(
+            v["metadata"]["hrc.sim"]["passed"],
+            with["passed"].to_string()
+        );
+        if v["schemas_checked"] == true {
+            let n = v["channels"]["/hrc/planner/setpoint"]["validated"].as_u64();
+            assert!(n.unwrap() > 100, "{n:?}");
         }
     }
 }
 
-/// The JSON schema of `topic` in `file`.
+/// The JSON schema of every channel of `file`, by topic (null for a protobuf one).
 fn schemas(file: &Path) -> std::collections::BTreeMap<String, Value> {
     let bytes = std::fs::read(file).unwrap();
     let s = mcap::Summary::read(&bytes).unwrap().unwrap();

@@ -219,52 +219,37 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
             .all(|c| c.rec.position.iter().all(|v| v.is_finite()))
     );
     // The official Python reader sees the same channels, schemas and counts.
-    let py = Command::new("python3")
-        .arg(root().join("launch/tests/check_mcap.py"))
-        .arg(&file)
-        .output();
-    match py {
-        Ok(o) if o.status.success() => {
-            let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-            for c in &rec.channels {
-                let p = &v["channels"][&c.topic];
-                assert_eq!(p["count"], c.count, "{}", c.topic);
-                assert_eq!(p["schema"], c.schema.as_str(), "{}", c.topic);
-                assert_eq!(p["encoding"], c.encoding.as_str(), "{}", c.topic);
-            }
-            assert_eq!(
-                v["channels"]["/viz/scene"]["schema"],
-                "foxglove.SceneUpdate"
-            );
-            assert_eq!(v["channels"]["/viz/ee"]["schema"], "foxglove.PoseInFrame");
-            assert_eq!(v["metadata"]["hrc.recording"]["robot/state.gaps"], "0");
-            // The run's context is attached: the scenario and the launch file.
-            let att: Vec<&str> = v["attachments"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .filter_map(Value::as_str)
-                .collect();
-            assert!(
-                att.contains(&"scenario.toml") && att.contains(&"launch.toml"),
-                "{att:?}"
-            );
-            if v["schemas_checked"] == true {
-                assert!(
-                    v["channels"]["/hrc/robot/state"]["validated"]
-                        .as_u64()
-                        .unwrap()
-                        > 100
-                );
-            }
+    if let Some(v) = common::python_check(&file) {
+        for c in &rec.channels {
+            let p = &v["channels"][&c.topic];
+            assert_eq!(p["count"], c.count, "{}", c.topic);
+            assert_eq!(p["schema"], c.schema.as_str(), "{}", c.topic);
+            assert_eq!(p["encoding"], c.encoding.as_str(), "{}", c.topic);
         }
-        other => {
-            let why = format!("{other:?}");
+        assert_eq!(
+            v["channels"]["/viz/scene"]["schema"],
+            "foxglove.SceneUpdate"
+        );
+        assert_eq!(v["channels"]["/viz/ee"]["schema"], "foxglove.PoseInFrame");
+        assert_eq!(v["metadata"]["hrc.recording"]["robot/state.gaps"], "0");
+        // The run's context is attached: the scenario and the launch file.
+        let att: Vec<&str> = v["attachments"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(Value::as_str)
+            .collect();
+        assert!(
+            att.contains(&"scenario.toml") && att.contains(&"launch.toml"),
+            "{att:?}"
+        );
+        if v["schemas_checked"] == true {
             assert!(
-                std::env::var_os("HRC_REQUIRE_PYTHON_MCAP").is_none(),
-                "the Python mcap check is required but failed: {why}"
+                v["channels"]["/hrc/robot/state"]["validated"]
+                    .as_u64()
+                    .unwrap()
+                    > 100
             );
-            eprintln!("skipping the Python mcap check: {why}");
         }
     }
     // The profile finds the whole chain for every observation.
@@ -583,20 +568,9 @@ fn a_killed_recorder_is_restarted_and_its_file_recovered_and_the_arm_agrees_with
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let py = Command::new("python3")
-        .arg(root().join("launch/tests/check_mcap.py"))
-        .arg(out.join("run.mcap"))
-        .output();
-    match py {
-        Ok(o) if o.status.success() => {
-            let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-            let n = v["channels"]["/hrc/robot/state"]["count"].as_u64().unwrap();
-            assert_eq!(n as usize, first.states.len());
-        }
-        other => assert!(
-            std::env::var_os("HRC_REQUIRE_PYTHON_MCAP").is_none(),
-            "the Python mcap check is required but failed: {other:?}"
-        ),
+    if let Some(v) = common::python_check(&out.join("run.mcap")) {
+        let n = v["channels"]["/hrc/robot/state"]["count"].as_u64().unwrap();
+        assert_eq!(n as usize, first.states.len());
     }
 }
 

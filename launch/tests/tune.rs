@@ -154,7 +154,12 @@ fn tune_writes_a_table_points_and_a_plot() {
     // --json: the points and their figures on stdout.
     let printed: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(printed.as_array().unwrap().len(), 2);
-    assert!(printed[0]["row"]["rho_pct"].is_number() || printed[0]["row"]["rho_pct"].is_null());
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("points.json")).unwrap()).unwrap();
+    assert_eq!(
+        printed, written,
+        "stdout holds the points written to points.json"
+    );
     // Off a terminal the progress is log lines, not a bar redrawn with carriage returns.
     assert!(
         !o.stderr.contains(&b'\r'),

@@ -13,6 +13,14 @@ pub fn now_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Now on the wall clock, in nanoseconds since the Unix epoch (0 before it): for times that
+/// must line up with the world (recordings, log lines), never for latencies.
+pub fn wall_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// Now, in seconds of `CLOCK_MONOTONIC` (the unit the stage objects use).
 pub fn now_s() -> f64 {
     ns_to_s(now_ns())

@@ -161,6 +161,14 @@ pub struct ObstacleEstimate {
     pub status: u32,
 }
 
+impl ObstacleEstimate {
+    /// Whether it places a hand: tracked, or coasting on its last observations (what the
+    /// bridge guards against and the views draw).
+    pub fn tracks_hand(&self) -> bool {
+        matches!(self.status, track_status::VALID | track_status::COASTING)
+    }
+}
+
 /// Most control points a setpoint reports.
 pub const MAX_CONTROL_POINTS: usize = 64;
 /// Most HMM transition probabilities a setpoint reports.

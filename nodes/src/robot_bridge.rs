@@ -10,7 +10,7 @@ use std::time::Duration;
 use anyhow::{Result, bail};
 use msgs::clock::{now_ns, ns_to_s};
 use msgs::ipc::Ipc;
-use msgs::{Header, RobotState, Stage, topics, track_status};
+use msgs::{Header, RobotState, Stage, topics};
 use nalgebra::Vector3;
 use robot_bridge::{BridgeConfig, ObstacleIn, SetpointIn};
 use serde::Deserialize;
@@ -156,8 +156,7 @@ pub fn setpoint_in(sp: &msgs::Setpoint) -> SetpointIn {
 pub fn obstacle_in(e: &msgs::ObstacleEstimate) -> ObstacleIn {
     ObstacleIn {
         stamp: e.time_s,
-        hand: matches!(e.status, track_status::VALID | track_status::COASTING)
-            .then(|| Vector3::from(e.mean)),
+        hand: e.tracks_hand().then(|| Vector3::from(e.mean)),
     }
 }
 

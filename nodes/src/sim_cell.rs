@@ -55,6 +55,53 @@ impl Default for SimCellConfig {
     }
 }
 
+/// A camera observation as the cell publishes it: exposed at `capture_ns`, published at
+/// `out_ns`, its own sequence number `seq` as its source. The lockstep recording builds it here
+/// too.
+pub fn marker_msg(
+    position_cam: &Vector3<f64>,
+    capture_ns: u64,
+    out_ns: u64,
+    seq: u64,
+) -> MarkerObservation {
+    let mut header = Header::new(seq);
+    header.source_seq = seq;
+    header.stamp(Stage::Capture, capture_ns);
+    header.stamp(Stage::CameraOut, out_ns);
+    MarkerObservation {
+        header,
+        position_cam: (*position_cam).into(),
+        marker_id: 0,
+        reserved: 0,
+    }
+}
+
+/// The cell's ground truth at scenario time `t`, taken at `now_ns`: the true hand (if in the
+/// cell), the flange and the joints, whether the hand's motion and the whole run are over.
+pub fn truth_msg(
+    now_ns: u64,
+    t: f64,
+    hand: Option<Vector3<f64>>,
+    ee: &Vector3<f64>,
+    q: &[f64; 7],
+    hand_done: bool,
+    finished: bool,
+) -> GroundTruth {
+    let mut header = Header::new(0);
+    header.stamp(Stage::Capture, now_ns);
+    GroundTruth {
+        header,
+        scenario_time_s: t,
+        hand: hand.map_or([0.0; 3], Into::into),
+        ee: (*ee).into(),
+        q: *q,
+        hand_present: hand.is_some() as u32,
+        hand_done: hand_done as u32,
+        finished: finished as u32,
+        reserved: 0,
+    }
+}
+
 fn state_msg(m: &Measured, errors: u64, error: bool) -> RobotState {
     RobotState {
         header: Header::new(0),
@@ -182,20 +229,13 @@ pub fn run(common: &Common) -> Result<()> {
         let t = ns_to_s(now.saturating_sub(start));
         // The marker camera runs here; the rendered one publishes frames from its thread.
         while !rendered && let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
-            let mut h = Header::new(0);
-            h.stamp(
-                Stage::Capture,
-                start + msgs::clock::s_to_ns(d.obs.capture_time),
-            );
-            h.stamp(Stage::CameraOut, now_ns());
-            let seq = markers.next_seq();
-            h.source_seq = seq;
-            markers.send(MarkerObservation {
-                header: h,
-                position_cam: d.obs.position_cam.into(),
-                marker_id: 0,
-                reserved: 0,
-            })?;
+            let capture = start + msgs::clock::s_to_ns(d.obs.capture_time);
+            markers.send(marker_msg(
+                &d.obs.position_cam,
+                capture,
+                now_ns(),
+                markers.next_seq(),
+            ))?;
         }
         if let Some(sp) = setpoints.latest()? {
             done = sp.done != 0;
@@ -207,20 +247,15 @@ pub fn run(common: &Common) -> Result<()> {
         }
         let finished = done_at.is_some_and(|d| t - d > cfg.settle_s) && t > hand_end;
         if any || finished {
-            let h_now = hand.at(t);
-            let mut header = Header::new(0);
-            header.stamp(Stage::Capture, now);
-            truth.send(GroundTruth {
-                header,
-                scenario_time_s: t,
-                hand: h_now.map_or([0.0; 3], Into::into),
-                ee: ee.into(),
-                q: meas.q,
-                hand_present: h_now.is_some() as u32,
-                hand_done: (t > hand_end) as u32,
-                finished: finished as u32,
-                reserved: 0,
-            })?;
+            truth.send(truth_msg(
+                now,
+                t,
+                hand.at(t),
+                &ee,
+                &meas.q,
+                t > hand_end,
+                finished,
+            ))?;
         }
         if finished {
             tracing::info!(

@@ -148,12 +148,12 @@ fn record(
 ) -> Result<sim::SimRun> {
     use crate::ops::encode::{RunEncoder, channels, wall_offset_now};
     use crate::ops::sink::{Attachment, McapSink, Sinks};
-    let scene_period_s = 0.05;
+    let scene_period_s = crate::ops::scene::SCENE_PERIOD_S;
     let sinks = Sinks {
         mcap: Some(McapSink::create(file, &channels())?),
         live: None,
     };
-    let scene = crate::ops::scene::SceneModel::new(sc, 4.0 * scene_period_s)?;
+    let scene = crate::ops::scene::SceneModel::new(sc, scene_period_s)?;
     // Scenario time 0 is now on the wall clock.
     let offset = wall_offset_now() + msgs::clock::now_ns() as i128 - sim::virtual_ns(0.0) as i128;
     let mut enc = RunEncoder::new(sinks, Some(scene), scene_period_s, offset);

@@ -213,16 +213,9 @@ pub fn run_recorded(
         while let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
             let _ = tracker.observe(&d.obs, t); // refused input is counted by the tracker
             if let Some(tp) = &mut taps {
-                let mut header = tp.header(0);
-                header.source_seq = header.seq;
-                header.stamp(msgs::Stage::Capture, virtual_ns(d.obs.capture_time));
-                header.stamp(msgs::Stage::CameraOut, now);
-                let m = msgs::MarkerObservation {
-                    header,
-                    position_cam: d.obs.position_cam.into(),
-                    marker_id: 0,
-                    reserved: 0,
-                };
+                let seq = tp.header(0).seq;
+                let capture = virtual_ns(d.obs.capture_time);
+                let m = nodes::sim_cell::marker_msg(&d.obs.position_cam, capture, now, seq);
                 tp.enc.marker(&m, now);
             }
         }
@@ -286,21 +279,19 @@ pub fn run_recorded(
             tp.enc.command(&cmd, now);
             let mut h = tp.header(4);
             h.stamp(msgs::Stage::BridgeOut, now);
-            let st = nodes::robot_bridge::state_msg(&c, &bridge, h, now + 1_000_000, 0);
+            // A lockstep cycle starts on its deadline.
+            let st = nodes::robot_bridge::state_msg(&c, &bridge, h, now, 0);
             tp.enc.state(&st, now);
-            let mut h = tp.header(5);
-            h.stamp(msgs::Stage::Capture, now);
-            let truth = msgs::GroundTruth {
-                header: h,
-                scenario_time_s: t,
-                hand: hand_now.map_or([0.0; 3], Into::into),
-                ee: ee.into(),
-                q,
-                hand_present: hand_now.is_some() as u32,
-                hand_done: hand.window().is_none_or(|w| t > w.1) as u32,
-                finished: done_at.is_some_and(|d| t - d > 0.5) as u32,
-                reserved: 0,
-            };
+            let mut truth = nodes::sim_cell::truth_msg(
+                now,
+                t,
+                hand_now,
+                &ee,
+                &q,
+                hand.window().is_none_or(|w| t > w.1),
+                done_at.is_some_and(|d| t - d > 0.5),
+            );
+            truth.header.seq = tp.header(5).seq;
             tp.enc.truth(&truth, now);
             tp.enc.tick(now);
         }

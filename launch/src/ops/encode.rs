@@ -202,10 +202,7 @@ pub fn calibration(t_ns: u64, k: &vision::Intrinsics) -> fg::CameraCalibration {
 
 /// Wall clock minus monotonic clock now (ns): what the recorder adds to a monotonic stamp.
 pub fn wall_offset_now() -> i128 {
-    let wall = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i128);
-    wall - msgs::clock::now_ns() as i128
+    msgs::clock::wall_ns() as i128 - msgs::clock::now_ns() as i128
 }
 
 /// The encoder: messages in, channels out to the sinks.
@@ -285,13 +282,20 @@ impl RunEncoder {
             format: "png".into(),
         };
         let t = self.wall(at);
-        let mut buf = Vec::with_capacity(img.data.len() + 64);
-        if img.encode(&mut buf).is_ok() {
-            self.sinks.send(ch::IMAGE, t, exposed, buf);
-        }
-        let mut buf = Vec::with_capacity(256);
-        if calibration(exposed, &intrinsics).encode(&mut buf).is_ok() {
-            self.sinks.send(ch::CALIBRATION, t, exposed, buf);
+        self.proto(ch::IMAGE, t, exposed, &img);
+        self.proto(
+            ch::CALIBRATION,
+            t,
+            exposed,
+            &calibration(exposed, &intrinsics),
+        );
+    }
+
+    /// A protobuf message on `channel` (log and publish times on the wall clock).
+    fn proto(&self, channel: usize, log_time: u64, publish_time: u64, msg: &impl Encode) {
+        let mut buf = Vec::with_capacity(msg.encoded_len().unwrap_or(256));
+        if msg.encode(&mut buf).is_ok() {
+            self.sinks.send(channel, log_time, publish_time, buf);
         }
     }
 
@@ -337,10 +341,7 @@ impl RunEncoder {
     pub fn obstacle(&mut self, m: &msgs::ObstacleEstimate, at: u64) {
         self.last_est = Some(*m);
         let mut rec = ObstacleRec::from(m);
-        if matches!(
-            m.status,
-            msgs::track_status::VALID | msgs::track_status::COASTING
-        ) {
+        if m.tracks_hand() {
             rec.gap_m = self.gap(m.mean, self.last_q.as_ref());
         }
         self.json(ch::OBSTACLE, &m.header, rec, at, Some(Stage::PerceptionOut));
@@ -395,10 +396,7 @@ impl RunEncoder {
                 frame_id: FRAME.into(),
                 pose: crate::ops::scene::pose(&iso.translation.vector, &iso.rotation),
             };
-            let mut buf = Vec::with_capacity(128);
-            if msg.encode(&mut buf).is_ok() {
-                self.sinks.send(ch::EE, self.wall(at), p, buf);
-            }
+            self.proto(ch::EE, self.wall(at), p, &msg);
         }
     }
 
@@ -426,11 +424,7 @@ impl RunEncoder {
             file: l.target().into(),
             line: 0,
         };
-        let mut buf = Vec::with_capacity(64 + l.text_len as usize);
-        if msg.encode(&mut buf).is_ok() {
-            let t = self.wall(l.mono_ns);
-            self.sinks.send(ch::LOG, t, l.wall_ns, buf);
-        }
+        self.proto(ch::LOG, self.wall(l.mono_ns), l.wall_ns, &msg);
     }
 
     /// Time passes (`now`, monotonic ns): the scene and the frame tree when a period is due.
@@ -452,14 +446,8 @@ impl RunEncoder {
             self.last_q.as_ref(),
         );
         let frames = sc.frames(t, self.last_q.as_ref(), self.last_est.as_ref());
-        let mut buf = Vec::with_capacity(16 * 1024);
-        if scene.encode(&mut buf).is_ok() {
-            self.sinks.send(ch::SCENE, t, t, buf);
-        }
-        let mut buf = Vec::with_capacity(1024);
-        if frames.encode(&mut buf).is_ok() {
-            self.sinks.send(ch::TF, t, t, buf);
-        }
+        self.proto(ch::SCENE, t, t, &scene);
+        self.proto(ch::TF, t, t, &frames);
     }
 
     /// The per-topic statistics so far, by topic name.

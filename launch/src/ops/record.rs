@@ -174,7 +174,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
     let scene = opts
         .scenario
         .as_ref()
-        .map(|sc| SceneModel::new(sc, 4.0 * opts.scene_period_s))
+        .map(|sc| SceneModel::new(sc, opts.scene_period_s))
         .transpose()?;
     let created = wall_offset_now();
     let mut enc = RunEncoder::new(sinks, scene, opts.scene_period_s, created);
@@ -211,9 +211,7 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
 
 /// Where `hrc up` and `hrc record` put a recording by default: `runs/<timestamp>/run.mcap`.
 pub fn default_out(base: &Path) -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
+    let secs = msgs::clock::wall_ns() / 1_000_000_000;
     base.join(format!("runs/{}", timestamp(secs)))
         .join("run.mcap")
 }

@@ -13,10 +13,14 @@
 //! that died, the end of a file) never shows a hand that has left.
 
 use foxglove::messages as fg;
-use msgs::track_status;
 use nalgebra::{Isometry3, Matrix3, SymmetricEigen, UnitQuaternion, Vector3};
 
 use anyhow::Result;
+
+/// The scene period of a recording unless told otherwise (s).
+pub const SCENE_PERIOD_S: f64 = 0.05;
+/// What comes and goes lives this many scene periods: a view whose updates stop loses it soon.
+pub const LIFETIME_PERIODS: f64 = 4.0;
 
 /// The root frame of every 3D message (the robot's base).
 pub const FRAME: &str = "base";
@@ -127,8 +131,10 @@ pub fn ellipsoid(cov: &Matrix3<f64>, k: f64) -> (UnitQuaternion<f64>, Vector3<f6
 }
 
 impl SceneModel {
-    /// From a scenario's task and planner settings; what comes and goes lives `lifetime_s`.
-    pub fn new(sc: &sim_robot::scenario::Scenario, lifetime_s: f64) -> Result<Self> {
+    /// From a scenario's task and planner settings, drawn every `scene_period_s`: what comes
+    /// and goes lives [`LIFETIME_PERIODS`] periods.
+    pub fn new(sc: &sim_robot::scenario::Scenario, scene_period_s: f64) -> Result<Self> {
+        let lifetime_s = LIFETIME_PERIODS * scene_period_s;
         let p = planner::Planner::new(sc.planner.clone(), sc.task.clone())?;
         let basis = p.basis().clone();
         let nominal = p.nominal_control_points().to_vec();
@@ -364,17 +370,18 @@ fn capsule(
 
 /// The estimate, when it tracks a hand.
 fn tracked(est: Option<&msgs::ObstacleEstimate>) -> Option<&msgs::ObstacleEstimate> {
-    est.filter(|e| matches!(e.status, track_status::VALID | track_status::COASTING))
+    est.filter(|e| e.tracks_hand())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use msgs::track_status;
 
     #[test]
     fn the_arm_is_drawn_as_its_capsules() {
         let (sc, _) = nodes::load_scenario(None).unwrap();
-        let model = SceneModel::new(&sc, 0.2).unwrap();
+        let model = SceneModel::new(&sc, 0.05).unwrap();
         let none = model.scene(1, None, None, None, None);
         assert!(none.entities.iter().all(|e| e.id != "arm"));
         let q = panda::Q_HOME;
@@ -416,7 +423,7 @@ mod tests {
     #[test]
     fn the_frame_tree_chains_the_links_to_the_flange_and_places_the_hand() {
         let (sc, _) = nodes::load_scenario(None).unwrap();
-        let model = SceneModel::new(&sc, 0.2).unwrap();
+        let model = SceneModel::new(&sc, 0.05).unwrap();
         let q = [0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7];
         let mut est = msgs::ObstacleEstimate {
             status: track_status::VALID,
@@ -460,7 +467,7 @@ mod tests {
     #[test]
     fn a_hand_that_left_is_deleted_and_what_passes_has_a_lifetime() {
         let (sc, _) = nodes::load_scenario(None).unwrap();
-        let model = SceneModel::new(&sc, 0.2).unwrap();
+        let model = SceneModel::new(&sc, 0.05).unwrap();
         let est = msgs::ObstacleEstimate {
             status: track_status::VALID,
             mean: [0.4, 0.1, 0.3],

@@ -116,7 +116,7 @@ fn default_live() -> String {
     crate::ops::record::DEFAULT_LIVE.into()
 }
 fn default_scene_period() -> f64 {
-    0.05
+    crate::ops::scene::SCENE_PERIOD_S
 }
 fn default_stop_timeout() -> f64 {
     3.0

@@ -195,3 +195,33 @@ impl Drop for KillOnDrop {
         let _ = self.0.wait();
     }
 }
+
+/// What the official Python MCAP reader (`launch/tests/check_mcap.py`) makes of `file`, or
+/// `None` when it cannot run on this machine. Where CI requires it (`HRC_REQUIRE_PYTHON_MCAP`),
+/// it must run, and its JSON-schema check too.
+pub fn python_check(file: &std::path::Path) -> Option<Value> {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_mcap.py");
+    let required = std::env::var_os("HRC_REQUIRE_PYTHON_MCAP").is_some();
+    match std::process::Command::new("python3")
+        .arg(script)
+        .arg(file)
+        .output()
+    {
+        Ok(o) if o.status.success() => {
+            let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+            assert!(
+                !required || v["schemas_checked"] == true,
+                "the JSON schema check is required (pip install jsonschema)"
+            );
+            Some(v)
+        }
+        other => {
+            assert!(
+                !required,
+                "the Python mcap check is required but failed: {other:?}"
+            );
+            eprintln!("skipping the Python mcap check: {other:?}");
+            None
+        }
+    }
+}
