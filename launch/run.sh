@@ -11,8 +11,11 @@
 # the planner (the bridge's watchdog then brings the robot to rest), perception, the bridge,
 # the cell, the recorder last; a process that has not exited after 5 s is killed.
 #
-# Real robot: drop sim_robot and start the bridge with `--backend franka --config FILE`
-# (build with `cargo build --release -p launch --features franka`).
+# The control PC's processes get the scenario's cell (`hrc cell --scenario`, written to
+# $OUT/cell.toml); the simulated cell gets the scenario. Real robot: drop sim_robot, give a
+# cell file (launch/cells/bench.toml) instead of the scenario's and start the bridge with
+# `--backend franka --config FILE` (build with
+# `cargo build --release -p launch --no-default-features --features franka`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SCENARIO=${1:-launch/scenarios/demo.toml}
@@ -24,6 +27,7 @@ if [[ ! -x "$HRC" || "${HRC_BUILD:-0}" == 1 ]]; then
     HRC=target/release/hrc
 fi
 mkdir -p "$OUT"
+"$HRC" cell --scenario "$SCENARIO" > "$OUT/cell.toml"
 declare -A pid
 
 # stop NAME: SIGTERM, then wait for it (SIGKILL after 5 s).
@@ -54,13 +58,15 @@ cleanup() {
 }
 trap 'cleanup; exit 0' INT TERM
 
-setsid "$HRC" record --prefix "$PREFIX" --out "$OUT/run.mcap" --scenario "$SCENARIO" 2>"$OUT/recorder.log" &
+setsid "$HRC" record --prefix "$PREFIX" --out "$OUT/run.mcap" --cell "$OUT/cell.toml" 2>"$OUT/recorder.log" &
 pid[recorder]=$!
 sleep 0.5
-for node in planner perception sim_robot robot_bridge; do
-    setsid "$HRC" node "$node" --prefix "$PREFIX" --scenario "$SCENARIO" 2>"$OUT/$node.log" &
+for node in planner perception robot_bridge; do
+    setsid "$HRC" node "$node" --prefix "$PREFIX" --cell "$OUT/cell.toml" 2>"$OUT/$node.log" &
     pid[$node]=$!
 done
+setsid "$HRC" node sim_robot --prefix "$PREFIX" --scenario "$SCENARIO" 2>"$OUT/sim_robot.log" &
+pid[sim_robot]=$!
 echo "running on prefix $PREFIX, logs in $OUT; Ctrl-C to stop"
 wait "${pid[sim_robot]}" || true   # the simulated cell exits when the scenario is finished
 unset "pid[sim_robot]"

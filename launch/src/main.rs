@@ -7,7 +7,7 @@ use launch::cli;
 #[derive(Parser)]
 #[command(
     name = "hrc",
-    version,
+    version = launch::VERSION,
     about = "Safe human-robot cooperation: B-spline + HMM planner for a Franka Panda"
 )]
 struct Cli {
@@ -34,11 +34,15 @@ enum Command {
         #[command(subcommand)]
         which: cli::node::NodeKind,
     },
+    /// Check a cell file (or a scenario's cell) and print it in full, every default filled in:
+    /// what the control PC's processes run with.
+    Cell(cli::cell::Args),
     /// Run the planner open loop on a task and write the commanded trajectory as CSV
     /// (t, x, y, z, alpha, state, ...). Default task: the paper's Figure 6.
     Plan(cli::plan::Args),
     /// Run the simulated cell, perception, planner, bridge and simulated Panda in one process
     /// under a virtual clock, and print the metrics. Default: the hand-above-EE scenario.
+    #[cfg(feature = "sim")]
     Sim(cli::sim::Args),
     /// Camera-path tools: render a scenario's camera frames to a directory, or run the AprilTag
     /// detector and pose solver over a directory of frames.
@@ -47,6 +51,7 @@ enum Command {
         what: cli::camera::CameraCmd,
     },
     /// Run every scenario of a folder for each controller and xi, and print the aggregated table.
+    #[cfg(feature = "sim")]
     Eval(cli::eval::Args),
     /// Print the distances and times a planner configuration implies (half-speed and stop
     /// distances, deflection at 10/20/30 cm, settling time). The file may be a scenario, a task
@@ -55,6 +60,7 @@ enum Command {
     Params(cli::params::Args),
     /// Sweep a parameter grid (or a seeded random search) over a scenario suite and mark the
     /// Pareto front of safety (rho) against productivity (task-time overhead).
+    #[cfg(feature = "sim")]
     Tune(cli::tune::Args),
 }
 
@@ -65,11 +71,15 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Profile(a) => cli::profile::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Node { which } => cli::node::run(which),
+        Command::Cell(a) => cli::cell::run(a),
         Command::Plan(a) => cli::plan::run(a),
+        #[cfg(feature = "sim")]
         Command::Sim(a) => cli::sim::run(a),
         Command::Camera { what } => cli::camera::run(what),
+        #[cfg(feature = "sim")]
         Command::Eval(a) => cli::eval::run(a),
         Command::Params(a) => cli::params::run(a),
+        #[cfg(feature = "sim")]
         Command::Tune(a) => cli::tune::run(a),
     }
 }

@@ -3,7 +3,8 @@
 # hardening drop-in), the configs, the shared-memory directory and the service user.
 #
 #   launch/systemd/install.sh                    # the simulated cell (hrc-sim-robot enabled)
-#   launch/systemd/install.sh --real-robot       # the real Panda: no simulator, backend "franka"
+#   launch/systemd/install.sh --real-robot       # the real Panda: a cell file, no simulator,
+#                                                # backend "franka"
 #   launch/systemd/install.sh --root DIR         # into DIR instead of / (packaging, tests)
 #   launch/systemd/install.sh --binary PATH      # another binary than target/release/hrc
 #
@@ -25,14 +26,18 @@ while [ $# -gt 0 ]; do
     esac
 done
 
+build="cargo build --release -p launch --bin hrc"
+[ $real = 1 ] && build="$build --no-default-features --features franka"
 if [ ! -x "$binary" ]; then
     echo "install.sh: no hrc binary at $binary; build it first:" >&2
-    echo "  cargo build --release -p launch --bin hrc$([ $real = 1 ] && echo ' --features franka')" >&2
+    echo "  $build" >&2
     exit 1
 fi
-if [ $real = 1 ] && ! "$binary" node --help | grep -q fake_panda; then
-    echo "install.sh: $binary was built without the franka backend; build it with" >&2
-    echo "  cargo build --release -p launch --bin hrc --features franka" >&2
+# `hrc --version` names the features it was built with.
+if [ $real = 1 ] && ! "$binary" --version | grep -q franka; then
+    echo "install.sh: $binary was built without the franka backend; build the control PC's" >&2
+    echo "binary (no simulator) with" >&2
+    echo "  $build" >&2
     exit 1
 fi
 
@@ -40,7 +45,11 @@ etc="$root/etc"
 units="$etc/systemd/system"
 install -D -m 755 "$binary" "$root/usr/local/bin/hrc"
 install -d -m 755 "$units/hrc-.service.d"
-install -m 644 launch/systemd/hrc*.service launch/systemd/hrc.target "$units/"
+for u in launch/systemd/hrc*.service launch/systemd/hrc.target; do
+    # The real robot's control PC has no simulator: no unit for the simulated cell.
+    [ $real = 1 ] && [ "$(basename "$u")" = hrc-sim-robot.service ] && continue
+    install -m 644 "$u" "$units/"
+done
 install -m 644 launch/systemd/hrc-.service.d/*.conf "$units/hrc-.service.d/"
 
 # Configs: the shipped ones where none is installed yet.
@@ -50,6 +59,7 @@ keep() { # keep SRC DST: install SRC as DST unless DST exists
 }
 for f in launch/config/*.toml; do
     name=$(basename "$f")
+    [ $real = 1 ] && [ "$name" = sim_robot.toml ] && continue
     if [ $real = 1 ] && [ "$name" = robot_bridge.toml ]; then
         if [ ! -e "$etc/hrc/$name" ]; then
             sed 's/^backend = "sim"/backend = "franka"/' "$f" > "$etc/hrc/$name"
@@ -61,7 +71,22 @@ for f in launch/config/*.toml; do
         keep "$f" "$etc/hrc/$name"
     fi
 done
-keep launch/scenarios/demo.toml "$etc/hrc/scenario.toml"
+# The cell every process of the control PC runs with. The real robot's: the shipped bench
+# cell, no simulated person in it (measure and edit yours: task, camera, tool, workspace). The
+# simulated cell's: the demo scenario, and its cell as the processes' cell file (after editing
+# the scenario's cell tables, write it again: hrc cell --scenario /etc/hrc/scenario.toml).
+if [ $real = 1 ]; then
+    keep launch/cells/bench.toml "$etc/hrc/cell.toml"
+else
+    keep launch/scenarios/demo.toml "$etc/hrc/scenario.toml"
+    if [ -e "$etc/hrc/cell.toml" ]; then
+        echo "kept $etc/hrc/cell.toml"
+    else
+        "$binary" cell --scenario launch/scenarios/demo.toml > "$etc/hrc/cell.toml.part"
+        mv "$etc/hrc/cell.toml.part" "$etc/hrc/cell.toml"
+        chmod 644 "$etc/hrc/cell.toml"
+    fi
+fi
 
 # The iceoryx2 directory the units share (their /tmp is otherwise read-only).
 install -d -m 755 "$etc/tmpfiles.d"
@@ -85,7 +110,9 @@ fi
 systemctl --root="$root" enable hrc.target >/dev/null 2>&1 ||
     systemctl --root="$root" enable hrc.target
 if [ $real = 1 ]; then
-    systemctl --root="$root" disable hrc-sim-robot.service >/dev/null 2>&1 || true
+    if [ -e "$units/hrc-sim-robot.service" ]; then
+        systemctl --root="$root" disable hrc-sim-robot.service >/dev/null 2>&1 || true
+    fi
 else
     systemctl --root="$root" enable hrc-sim-robot.service >/dev/null 2>&1 ||
         systemctl --root="$root" enable hrc-sim-robot.service

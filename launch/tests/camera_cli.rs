@@ -100,8 +100,6 @@ fn render_detect_and_play_a_recorded_directory() {
     let o = hrc()
         .args(["node", "perception", "--prefix"])
         .arg(format!("hrc_t_camdir_{}", std::process::id()))
-        .arg("--scenario")
-        .arg(scenario())
         .arg("--config")
         .arg(&cfg)
         .output()
@@ -178,14 +176,14 @@ fn bad_camera_input_is_refused_with_a_clear_error() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    // A wrong tag id in the scenario's vision table is named.
+    // A wrong tag id in the cell's camera table is named.
     let sc = root.join("s.toml");
     let text = std::fs::read_to_string(scenario()).unwrap();
-    std::fs::write(&sc, format!("{text}\n[vision.detector]\ntag_id = 9999\n")).unwrap();
+    std::fs::write(&sc, format!("{text}\n[camera.detector]\ntag_id = 9999\n")).unwrap();
     let o = hrc().args(["sim", "--scenario"]).arg(&sc).output().unwrap();
     assert!(!o.status.success());
     assert!(
-        String::from_utf8_lossy(&o.stderr).contains("vision.detector.tag_id"),
+        String::from_utf8_lossy(&o.stderr).contains("camera.detector.tag_id"),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );

@@ -309,7 +309,7 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
     // Panda: no cell, and the robot still stops for the recorded hand.
     let rp = prefix("replay");
     let rout = tmp("replay");
-    let sc = out.join("scenario.toml");
+    let cell = out.join("cell.toml");
     let mut procs: Vec<Child> = Vec::new();
     let log = |n: &str| std::fs::File::create(rout.join(format!("{n}.log"))).unwrap();
     procs.push(
@@ -328,8 +328,8 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
     ] {
         procs.push(
             hrc()
-                .args(["node", n, "--prefix", &rp, "--scenario"])
-                .arg(&sc)
+                .args(["node", n, "--prefix", &rp, "--cell"])
+                .arg(&cell)
                 .args(extra)
                 .stderr(log(n))
                 .spawn()
@@ -753,7 +753,7 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
             &root().join("launch/scenarios/rendered_camera.toml"),
         )
         .unwrap();
-        let k = sc.vision.intrinsics;
+        let k = sc.cell.camera.intrinsics;
         let bytes = std::fs::read(out.join("run.mcap")).unwrap();
         let (mut images, mut calibrations) = (Vec::new(), 0);
         for m in mcap::MessageStream::new(&bytes).unwrap() {

@@ -13,7 +13,7 @@ use sim_robot::scenario::Scenario;
 fn rendered_camera_scenario_runs_closed_loop() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/rendered_camera.toml");
     let sc = Scenario::load(&path).unwrap();
-    assert_eq!(sc.camera.source, CameraSource::Rendered);
+    assert_eq!(sc.sim_camera.source, CameraSource::Rendered);
     let opts = SimOptions {
         trace_every: 10,
         ..SimOptions::default()
@@ -61,7 +61,7 @@ fn rendered_camera_scenario_runs_closed_loop() {
 
     // The same scenario with the noise model agrees on the outcome.
     let mut markers = sc.clone();
-    markers.camera.source = CameraSource::Markers;
+    markers.sim_camera.source = CameraSource::Markers;
     let m = run(&markers, path.parent().unwrap(), &opts).unwrap();
     assert!(m.detector.is_none());
     let mf = &m.metrics.flange;

@@ -209,9 +209,15 @@ fn a_malformed_scenario_is_refused_naming_the_field() {
             "wobble",
         ),
         (good.replace("at_s = 0.35", "at_s = 2.0"), "hand.at_s"),
-        (format!("{good}\n[camera]\nfps = -30\n"), "camera.fps"),
+        (
+            format!("{good}\n[sim_camera]\nfps = -30\n"),
+            "sim_camera.fps",
+        ),
         // A camera that would spin the run for minutes.
-        (format!("{good}\n[camera]\nfps = 1e9\n"), "camera.fps"),
+        (
+            format!("{good}\n[sim_camera]\nfps = 1e9\n"),
+            "sim_camera.fps",
+        ),
         // A path with no length.
         (
             good.replace("[0.50, -0.25, 0.30]", "[0.40, -0.30, 0.30]")
@@ -305,7 +311,7 @@ fn off_path(run: &sim::SimRun, p: &nalgebra::Vector3<f64>) -> f64 {
 fn run_with(name: &str, sets: &[(&str, f64)]) -> sim::SimRun {
     let (mut sc, dir) = scenario(name);
     let sets: Vec<(String, f64)> = sets.iter().map(|(k, v)| (k.to_string(), *v)).collect();
-    launch::harness::tune::apply(&mut sc.planner, &sets).unwrap();
+    launch::harness::tune::apply(&mut sc.cell.planner, &sets).unwrap();
     let opts = SimOptions {
         trace_every: 1,
         ..SimOptions::default()
@@ -359,8 +365,11 @@ fn the_path_bends_round_a_resting_hand_and_the_robot_passes_without_stopping() {
     // The paper's method alone (no avoidance deviations) creeps while the hand is there, far
     // from it, and loses seconds.
     let mut paper_sc = sc.clone();
-    launch::harness::tune::apply(&mut paper_sc.planner, &[("avoidance.enabled".into(), 0.0)])
-        .unwrap();
+    launch::harness::tune::apply(
+        &mut paper_sc.cell.planner,
+        &[("avoidance.enabled".into(), 0.0)],
+    )
+    .unwrap();
     let paper = sim::run(&paper_sc, &dir, &opts).unwrap();
     assert!(paper.metrics.flange.min_distance_m.unwrap() > 0.3);
     assert!(
@@ -385,7 +394,10 @@ fn a_hand_resting_above_the_path_is_waited_for_clear_of_the_wrist() {
     assert_eq!(m.robot_caused, 0);
     // The planner seeing the flange alone bends under the hand and leaves the wrist to the
     // bridge's 1 kHz guard, which only just keeps it off.
-    let flange_only = run_with("02_hand_above_ee.toml", &[("avoidance.arm", 0.0)]);
+    let flange_only = run_with(
+        "02_hand_above_ee.toml",
+        &[("avoidance.arm", 0.0), ("avoidance.arm_guard", 0.0)],
+    );
     let f = &flange_only.metrics;
     assert!(
         f.flange.min_distance_m.unwrap() >= 0.14,
@@ -479,8 +491,8 @@ fn a_tool_on_the_flange_is_part_of_the_arm() {
     // A hand resting 7 cm below the path; the robot carries a 0.2 m tool pointing down.
     let (plain, dir) = scenario("26_rest_7cm_below.toml");
     let mut tooled = plain.clone();
-    tooled.robot.tool_length_m = 0.2;
-    tooled.robot.tool_radius_m = 0.04;
+    tooled.cell.robot.tool_length_m = 0.2;
+    tooled.cell.robot.tool_radius_m = 0.04;
     tooled.validate().unwrap();
     let opts = SimOptions {
         trace_every: 1,
@@ -530,7 +542,11 @@ fn the_arm_rule_stops_the_forearm_short_of_a_hand_the_flange_never_nears() {
         );
         assert_eq!((m.rho, m.robot_caused), (Some(1.0), 0), "{}", sc.name);
         let mut off = sc.clone();
-        launch::harness::tune::apply(&mut off.planner, &[("avoidance.arm".into(), 0.0)]).unwrap();
+        let flange_only = [
+            ("avoidance.arm".into(), 0.0),
+            ("avoidance.arm_guard".into(), 0.0),
+        ];
+        launch::harness::tune::apply(&mut off.cell.planner, &flange_only).unwrap();
         let o = sim::run(&off, dir, &SimOptions::default()).unwrap().metrics;
         if o.rho.is_some_and(|r| r < 1.0) && o.robot_caused > 0 {
             unsafe_without += 1;

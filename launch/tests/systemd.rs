@@ -159,7 +159,7 @@ fn the_real_robot_install_keeps_the_simulator_from_starting_and_configs_are_kept
     let dir = scratch("install");
     // A stand-in for an hrc built with the franka backend (the install checks for it).
     let bin = dir.join("hrc-franka");
-    std::fs::write(&bin, "#!/bin/sh\necho fake_panda\n").unwrap();
+    std::fs::write(&bin, "#!/bin/sh\necho 'hrc 0.1.0 (features: franka)'\n").unwrap();
     let st = Command::new("chmod").arg("755").arg(&bin).status().unwrap();
     assert!(st.success());
 
@@ -170,9 +170,38 @@ fn the_real_robot_install_keeps_the_simulator_from_starting_and_configs_are_kept
     let link = units(&sim).join("multi-user.target.wants/hrc.target");
     assert!(std::fs::symlink_metadata(&link).is_ok(), "{link:?}");
 
+    // The simulated install: the demo scenario, and its cell as the processes' cell file.
+    let cell = std::fs::read_to_string(sim.join("etc/hrc/cell.toml")).unwrap();
+    assert!(
+        cell.contains("[task]") && !cell.contains("[hand]"),
+        "{cell}"
+    );
+    assert!(sim.join("etc/hrc/scenario.toml").exists());
+
     let real = dir.join("real");
     install(&real, &["--real-robot"], &bin);
     assert!(wants(&real).is_empty(), "{:?}", wants(&real));
+    // The robot is configured with a cell file that holds no simulated person, and the
+    // simulator is not installed at all.
+    let cell = std::fs::read_to_string(real.join("etc/hrc/cell.toml")).unwrap();
+    assert!(
+        cell.contains("[task]") && !cell.contains("[hand]"),
+        "{cell}"
+    );
+    assert!(!real.join("etc/hrc/scenario.toml").exists());
+    assert!(!real.join("etc/hrc/sim_robot.toml").exists());
+    assert!(!units(&real).join("hrc-sim-robot.service").exists());
+    for unit in [
+        "hrc-planner.service",
+        "hrc-perception.service",
+        "hrc-robot-bridge.service",
+    ] {
+        let u = std::fs::read_to_string(units(&real).join(unit)).unwrap();
+        assert!(
+            u.contains("--cell /etc/hrc/cell.toml") && !u.contains("scenario"),
+            "{unit}: {u}"
+        );
+    }
     let bridge = std::fs::read_to_string(real.join("etc/hrc/robot_bridge.toml")).unwrap();
     assert!(
         bridge

@@ -1,6 +1,7 @@
 //! The robots the bridge process drives, behind [`robot_bridge::Backend`]: the simulated cell's
 //! Panda over iceoryx2 ([`IpcBackend`], the default of `hrc up`), a simulated Panda inside the
-//! bridge process (`internal-sim`, for replays without the cell), and the real Panda through
+//! bridge process (`internal-sim`, for replays without the cell: the simulator's, handed to
+//! [`crate::robot_bridge::run`] by a binary built with it), and the real Panda through
 //! franka-rs (`franka`, built with `--features franka`).
 
 use anyhow::Result;
@@ -8,7 +9,6 @@ use msgs::ipc::{Ipc, Pub, Sub};
 use msgs::{Header, RobotCommand, RobotState, command_flags, topics};
 use robot_bridge::{Backend, BackendError, Measured};
 use serde::Deserialize;
-use sim_robot::SimBackend;
 
 /// Which robot the bridge drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum, Default)]
@@ -17,7 +17,8 @@ pub enum BackendKind {
     /// The simulated cell's Panda, over iceoryx2.
     #[default]
     Sim,
-    /// A simulated Panda inside the bridge process.
+    /// A simulated Panda inside the bridge process (needs the simulator: `hrc` with its `sim`
+    /// feature).
     InternalSim,
     /// The real Panda (franka-rs; needs `--features franka`).
     Franka,
@@ -123,8 +124,8 @@ impl Backend for IpcBackend {
 pub enum AnyBackend {
     /// The simulated cell's Panda over iceoryx2.
     Ipc(Box<IpcBackend>),
-    /// A simulated Panda in this process.
-    Sim(Box<SimBackend>),
+    /// A backend the binary provides (the simulator's Panda in this process).
+    Provided(Box<dyn Backend>),
     /// The real Panda.
     #[cfg(feature = "franka")]
     Franka(Box<robot_bridge::franka::FrankaBackend>),
@@ -135,7 +136,7 @@ impl AnyBackend {
     pub fn get(&mut self) -> &mut dyn Backend {
         match self {
             AnyBackend::Ipc(b) => b.as_mut(),
-            AnyBackend::Sim(b) => b.as_mut(),
+            AnyBackend::Provided(b) => b.as_mut(),
             #[cfg(feature = "franka")]
             AnyBackend::Franka(b) => b.as_mut(),
         }

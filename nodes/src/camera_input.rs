@@ -7,21 +7,21 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use msgs::clock::{now_ns, ns_to_s};
 use msgs::ipc::Pub;
 use msgs::{Header, MarkerObservation, Stage};
 use serde::Deserialize;
-use vision::{DetectorConfig, Frame, Intrinsics, TagDetector};
+use vision::{Frame, Intrinsics, TagDetector};
+
+use crate::cell::CameraCalibration;
 
 /// Where perception's observations come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Input {
-    /// Follow the scenario: `frames` when its camera renders, else `markers`.
-    #[default]
-    Scenario,
     /// Marker observations on `camera/markers` (the simulated cell's noise-model camera).
+    #[default]
     Markers,
     /// Frames on `camera/frames` (the simulated cell's rendered camera).
     Frames,
@@ -31,14 +31,11 @@ pub enum Input {
     V4l,
 }
 
-/// `[camera]` of the perception process: the calibration and the marker.
+/// `[camera]` of the perception process: where its frames come from (the camera's calibration
+/// and marker are the cell's `[camera]`, `docs/calibration.md`).
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraInputConfig {
-    /// Intrinsics (the scenario's `vision.intrinsics` without it). See docs/calibration.md.
-    pub intrinsics: Option<Intrinsics>,
-    /// Detector and marker (the scenario's `vision.detector` without it).
-    pub detector: Option<DetectorConfig>,
     /// Recorded frames (`input = "directory"`).
     pub directory: Option<PathBuf>,
     /// Rate for recorded frames without stamps (fps; 30 without it).
@@ -47,21 +44,6 @@ pub struct CameraInputConfig {
     pub device: Option<PathBuf>,
     /// Exposure-to-delivery latency of the live camera (s; 0.03 without it).
     pub latency_s: Option<f64>,
-}
-
-impl CameraInputConfig {
-    /// The detector this config asks for; the scenario's `vision` settings fill what it leaves
-    /// out.
-    pub fn detector(&self, vision: &sim_robot::imaging::VisionConfig) -> Result<TagDetector> {
-        let intrinsics = self.intrinsics.unwrap_or(vision.intrinsics);
-        let det = self
-            .detector
-            .clone()
-            .unwrap_or_else(|| vision.detector.clone());
-        TagDetector::new(det, intrinsics)
-            .map_err(anyhow::Error::msg)
-            .context("camera")
-    }
 }
 
 /// Detection statistics of the process.
@@ -110,20 +92,9 @@ pub struct Detection {
 }
 
 impl Detection {
-    /// A detector for `cfg`, with the scenario's vision settings as defaults.
-    pub fn new(
-        cfg: &CameraInputConfig,
-        vision: &sim_robot::imaging::VisionConfig,
-        markers: Pub<MarkerObservation>,
-    ) -> Result<Self> {
-        let intrinsics = cfg.intrinsics.unwrap_or(vision.intrinsics);
-        let det = cfg
-            .detector
-            .clone()
-            .unwrap_or_else(|| vision.detector.clone());
-        let detector = TagDetector::new(det, intrinsics)
-            .map_err(anyhow::Error::msg)
-            .context("camera")?;
+    /// A detector for the cell's camera, publishing on `markers`.
+    pub fn new(camera: &CameraCalibration, markers: Pub<MarkerObservation>) -> Result<Self> {
+        let detector = camera.detector()?;
         Ok(Self {
             detector,
             markers,

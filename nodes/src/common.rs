@@ -1,4 +1,4 @@
-//! What every process shares: the command-line options, loading the scenario and the config
+//! What every process shares: the command-line options, loading the cell and the config
 //! file, the WaitSet loop, sleeping to a deadline, and the real-time settings.
 
 use std::path::{Path, PathBuf};
@@ -9,40 +9,22 @@ use iceoryx2::waitset::WaitSetRunResult;
 use msgs::ipc::Svc;
 use msgs::rt::RtConfig;
 use serde::de::DeserializeOwned;
-use sim_robot::scenario::Scenario;
 
-/// The built-in default scenario of `hrc sim`.
-pub const DEFAULT_SCENARIO: &str = include_str!("../../sim_robot/scenarios/02_hand_above_ee.toml");
+use crate::cell::{CellConfig, read_config_text};
 
-/// Options every process takes.
+/// Options every process of the control PC takes.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Common {
     /// Service-name prefix (one per deployment or test).
     #[arg(long, default_value = msgs::topics::DEFAULT_PREFIX)]
     pub prefix: String,
-    /// Scenario file for the stage settings (task, planner, perception, camera, hand); the
-    /// built-in default scenario without it.
+    /// Cell file (task, planner, perception, camera, robot, workspace; `launch/cells/`); the
+    /// built-in bench cell without it.
     #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    pub cell: Option<PathBuf>,
     /// This process's config file (TOML).
     #[arg(long)]
     pub config: Option<PathBuf>,
-}
-
-/// A scenario file (the built-in default scenario without one) and the folder its relative
-/// paths resolve against.
-pub fn load_scenario(path: Option<&Path>) -> Result<(Scenario, PathBuf)> {
-    match path {
-        Some(p) => Ok((
-            Scenario::load(p).map_err(anyhow::Error::msg)?,
-            p.parent().map(Path::to_path_buf).unwrap_or_default(),
-        )),
-        None => Ok((
-            Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")
-                .map_err(anyhow::Error::msg)?,
-            PathBuf::from("."),
-        )),
-    }
 }
 
 /// A TOML config file parsed (defaults without one); errors name the file and the field.
@@ -50,9 +32,7 @@ pub fn load_config<T: DeserializeOwned + Default>(path: Option<&Path>) -> Result
     match path {
         None => Ok(T::default()),
         Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str(&text).with_context(|| format!("in {}", p.display()))
+            toml::from_str(&read_config_text(p)?).with_context(|| format!("in {}", p.display()))
         }
     }
 }
@@ -76,9 +56,9 @@ pub fn sleep_until(ipc: &msgs::ipc::Ipc, deadline_ns: u64, stop: impl Fn() -> bo
 }
 
 impl Common {
-    /// The scenario and the folder its relative paths resolve against.
-    pub fn scenario(&self) -> Result<(Scenario, PathBuf)> {
-        load_scenario(self.scenario.as_deref())
+    /// The cell (the built-in bench without `--cell`).
+    pub fn cell(&self) -> Result<CellConfig> {
+        CellConfig::load(self.cell.as_deref())
     }
 
     /// The config file parsed (defaults without one).
@@ -151,13 +131,10 @@ mod tests {
 
     #[test]
     fn the_shipped_config_files_parse_and_unknown_fields_are_named() {
-        let s: crate::sim_cell::SimCellConfig =
-            parse(include_str!("../../launch/config/sim_robot.toml")).unwrap();
-        assert_eq!(s.settle_s, 0.5);
         let p: crate::perception::PerceptionNodeConfig =
             parse(include_str!("../../launch/config/perception.toml")).unwrap();
         assert_eq!(p.period_s, 0.01);
-        assert_eq!(p.input, crate::camera_input::Input::Scenario);
+        assert_eq!(p.input, crate::camera_input::Input::Markers);
         // The commented [camera] example is valid once uncommented.
         let text = include_str!("../../launch/config/perception.toml");
         let block: String = text
@@ -167,8 +144,7 @@ mod tests {
             .map(|l| format!("{}\n", &l[2..]))
             .collect();
         let c: crate::perception::PerceptionNodeConfig = parse(&block).unwrap();
-        assert_eq!(c.camera.intrinsics.unwrap().fx, 615.0);
-        assert_eq!(c.camera.detector.unwrap().decimate, 1.5);
+        assert_eq!(c.camera.fps, Some(30.0));
         assert_eq!(
             c.camera.device.unwrap(),
             std::path::Path::new("/dev/video0")

@@ -6,27 +6,28 @@
 //!   planner stage with its controllers, and the bridge stage (bridge cycle, independent limit
 //!   check, backend write, recovery). The lockstep simulation (`hrc sim`) steps the very same
 //!   objects by direct calls; only sources and sinks differ.
-//! * The processes: [`perception`], [`planner`], [`robot_bridge`] (with its [`backends`]) and
-//!   the simulated cell, [`sim_cell`] (operator, camera and simulated Panda).
+//! * The processes: [`perception`], [`planner`] and [`robot_bridge`] (with its [`backends`]).
+//! * [`cell`]: the cell configuration they run with (task, planner, perception, camera, robot,
+//!   workspace) — no simulated person, no seed, no run limits.
 //! * [`wire`]: stage types to and from their `msgs` payloads; [`common`]: what every process
 //!   shares (command-line options, config loading, the WaitSet loop, real-time settings).
 //!
-//! Nothing here depends on the evaluation harness or the operations tooling of `launch`: the
-//! crate boundary keeps the direction.
+//! Nothing here depends on the simulator (`sim_robot`, whose simulated cell, camera and fake
+//! Panda processes sit on top of this crate), the evaluation harness or the operations
+//! tooling of `launch`: the crate boundaries keep the direction, and
+//! `cargo tree -p nodes -e normal` shows neither the simulator nor the renderer.
 #![forbid(unsafe_code)]
 
 pub mod backends;
 pub mod camera_input;
+pub mod cell;
 pub mod common;
-#[cfg(feature = "franka")]
-pub mod fake_panda;
 pub mod ownership;
 pub mod perception;
 pub mod planner;
 pub mod robot_bridge;
-pub mod sim_cell;
-pub mod sim_frames;
 pub mod stages;
 pub mod wire;
 
-pub use common::{Common, load_config, load_scenario};
+pub use cell::CellConfig;
+pub use common::{Common, load_config};

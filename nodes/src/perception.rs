@@ -1,7 +1,8 @@
 //! `hrc node perception`: camera in, obstacle estimates out (`docs/design.md` §4). The camera is either
 //! marker observations (`camera/markers`, the simulated cell's noise-model camera) or frames —
-//! the cell's rendered `camera/frames`, a directory of recorded frames, a live V4L2 camera — in
-//! which this process detects the AprilTag itself ([`crate::camera_input`]). Event driven:
+//! the simulated cell's rendered `camera/frames`, a directory of recorded frames, a live V4L2
+//! camera — in which this process detects the AprilTag itself with the cell's camera
+//! calibration ([`crate::camera_input`]). Event driven:
 //! it wakes on every observation or frame and publishes the estimate it caused, carrying the
 //! camera's stamps; between them a timer publishes the estimate every `period_s`, so that
 //! readers see the track coast and get lost when the hand disappears, and a silent perception
@@ -18,7 +19,6 @@ use msgs::{Header, ObstacleEstimate, Stage, topics};
 use nalgebra::Vector3;
 use perception::{MarkerObservation, Tracker};
 use serde::Deserialize;
-use sim_robot::camera::CameraSource;
 use vision::FrameSource;
 
 use crate::camera_input::{CameraInputConfig, Detection, Input, capture_s};
@@ -43,7 +43,7 @@ impl Default for PerceptionNodeConfig {
     fn default() -> Self {
         Self {
             period_s: 0.01,
-            input: Input::Scenario,
+            input: Input::Markers,
             camera: CameraInputConfig::default(),
             rt: Default::default(),
         }
@@ -95,24 +95,24 @@ impl Track {
     }
 }
 
-/// Run perception until a termination signal arrives (or a recorded source ends).
-pub fn run(common: &Common) -> Result<()> {
-    let cfg: PerceptionNodeConfig = common.config()?;
+/// Run perception until a termination signal arrives (or a recorded source ends); `input`
+/// replaces the config file's.
+pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
+    let mut cfg: PerceptionNodeConfig = common.config()?;
+    if let Some(i) = input {
+        cfg.input = i;
+    }
     anyhow::ensure!(
         cfg.period_s.is_finite() && cfg.period_s > 0.0 && cfg.period_s <= 0.1,
         "period_s must be in (0, 0.1] s, got {}",
         cfg.period_s
     );
     crate::common::apply_rt(&cfg.rt)?;
-    let (sc, _) = common.scenario()?;
-    let input = match cfg.input {
-        Input::Scenario if sc.camera.source == CameraSource::Rendered => Input::Frames,
-        Input::Scenario => Input::Markers,
-        i => i,
-    };
+    let cell = common.cell()?;
+    let input = cfg.input;
     let ipc = Ipc::new("perception", &common.prefix)?;
     let mut track = Track {
-        tracker: Tracker::new(sc.perception.clone())?,
+        tracker: Tracker::new(cell.perception.clone())?,
         out: ipc.publisher(topics::OBSTACLE)?,
         period_s: cfg.period_s,
         last_pub: 0,
@@ -124,7 +124,7 @@ pub fn run(common: &Common) -> Result<()> {
         .attach_interval(Duration::from_secs_f64(cfg.period_s))
         .context("attaching the interval")?;
     match input {
-        Input::Markers | Input::Scenario => {
+        Input::Markers => {
             let markers = ipc.subscriber(topics::MARKERS, 64, true)?;
             let on_marker = waitset
                 .attach_notification(markers.listener().context("marker listener")?)
@@ -142,7 +142,7 @@ pub fn run(common: &Common) -> Result<()> {
             tracing::info!(?r, "perception stopped");
         }
         Input::Frames => {
-            let mut det = Detection::new(&cfg.camera, &sc.vision, ipc.publisher(topics::MARKERS)?)?;
+            let mut det = Detection::new(&cell.camera, ipc.publisher(topics::MARKERS)?)?;
             let frames = FrameSub::new(&ipc)?;
             let on_frame = waitset
                 .attach_notification(frames.listener())
@@ -166,7 +166,7 @@ pub fn run(common: &Common) -> Result<()> {
             tracing::info!(?r, "perception stopped");
         }
         Input::Directory | Input::V4l => {
-            let mut det = Detection::new(&cfg.camera, &sc.vision, ipc.publisher(topics::MARKERS)?)?;
+            let mut det = Detection::new(&cell.camera, ipc.publisher(topics::MARKERS)?)?;
             let mut src = open_source(input, &cfg.camera, det.intrinsics())?;
             let paced = input == Input::Directory;
             let (mut first, start) = (None::<u64>, now_ns());

@@ -15,8 +15,8 @@ use msgs::{Header, Stage, topics};
 use nalgebra::Vector3;
 use planner::{Planner, PlannerConfig};
 use serde::Deserialize;
-use sim_robot::scenario::Scenario;
 
+use crate::cell::CellConfig;
 use crate::common::Common;
 use crate::stages::controllers::{Controller, Output};
 use crate::stages::planner::{PlannerStage, RobotFeedback, StageRules};
@@ -28,7 +28,7 @@ use crate::wire;
 pub struct PlannerNodeConfig {
     /// Controller (`bspline-hmm` is the paper's method; the others are baselines).
     pub controller: Controller,
-    /// Replace the scenario's xi (checked with the rest of the planner configuration).
+    /// Replace the cell's xi (checked with the rest of the planner configuration).
     pub xi: Option<f64>,
     /// Step at least this often (s).
     pub period_s: f64,
@@ -79,7 +79,7 @@ impl PlannerNodeConfig {
     }
 }
 
-/// The planner configuration in force: the scenario's, with the process's `xi` override,
+/// The planner configuration in force: the cell's, with the process's `xi` override,
 /// validated in one place ([`PlannerConfig::validate`]).
 pub fn planner_config(base: &PlannerConfig, xi: Option<f64>) -> Result<PlannerConfig> {
     let mut cfg = base.clone();
@@ -201,20 +201,21 @@ impl PlannerProcess {
     }
 }
 
-/// The planner of a scenario: its task and planner settings (`xi` replaced when given) and
-/// its robot's arm model with the tool. The lockstep simulation and the process both build it
-/// here.
-pub fn planner_for(sc: &Scenario, xi: Option<f64>) -> Result<Planner> {
-    let mut planner = Planner::new(planner_config(&sc.planner, xi)?, sc.task.clone())?;
-    planner.set_arm_model(sc.robot.arm());
+/// The planner of a cell: its task and planner settings (`xi` replaced when given), its
+/// robot's arm model with the tool and its workspace box. The lockstep simulation and the
+/// process both build it here.
+pub fn planner_for(cell: &CellConfig, xi: Option<f64>) -> Result<Planner> {
+    let mut planner = Planner::new(planner_config(&cell.planner, xi)?, cell.task.clone())?;
+    planner.set_arm_model(cell.robot.arm());
+    planner.set_workspace(cell.workspace);
     Ok(planner)
 }
 
-/// The planner stage of a scenario.
-pub fn stage(cfg: &PlannerNodeConfig, sc: &Scenario) -> Result<PlannerStage> {
+/// The planner stage of a cell.
+pub fn stage(cfg: &PlannerNodeConfig, cell: &CellConfig) -> Result<PlannerStage> {
     Ok(PlannerStage::new(
         cfg.controller,
-        planner_for(sc, cfg.xi)?,
+        planner_for(cell, cfg.xi)?,
         cfg.rules(),
     ))
 }
@@ -224,8 +225,8 @@ pub fn run(common: &Common) -> Result<()> {
     let cfg: PlannerNodeConfig = common.config()?;
     cfg.validate()?;
     crate::common::apply_rt(&cfg.rt)?;
-    let (sc, _) = common.scenario()?;
-    let mut process = PlannerProcess::new(stage(&cfg, &sc)?, cfg.period_s);
+    let cell = common.cell()?;
+    let mut process = PlannerProcess::new(stage(&cfg, &cell)?, cfg.period_s);
     let ipc = Ipc::new("planner", &common.prefix)?;
     let obstacles = ipc.subscriber(topics::OBSTACLE, 16, true)?;
     let states = ipc.subscriber(topics::STATE, 1, false)?;

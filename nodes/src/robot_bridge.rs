@@ -14,9 +14,9 @@ use msgs::{Header, RobotState, Stage, topics};
 use nalgebra::Vector3;
 use robot_bridge::{BridgeConfig, ObstacleIn, SetpointIn};
 use serde::Deserialize;
-use sim_robot::{PandaConfig, SimBackend};
 
 use crate::backends::{AnyBackend, BackendKind, IpcBackend};
+use crate::cell::CellConfig;
 use crate::common::Common;
 use crate::stages::bridge::{BridgeStage, Cycle};
 use crate::wire;
@@ -160,15 +160,35 @@ pub fn obstacle_in(e: &msgs::ObstacleEstimate) -> ObstacleIn {
     }
 }
 
-/// Run the bridge until a termination signal arrives.
-pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
+/// The bridge's settings in a cell: the process's, with the cell's tool (for the whole-arm
+/// monitor and guard) and workspace box. The process, the lockstep simulation and the tests
+/// all build it here.
+pub fn bridge_config(bridge: &BridgeConfig, cell: &CellConfig) -> BridgeConfig {
+    BridgeConfig {
+        tool: cell.robot.tool(),
+        workspace: cell.workspace,
+        ..*bridge
+    }
+}
+
+/// Makes the `internal-sim` backend (a simulated Panda in this process) for a cell; the
+/// simulator provides it, so a control-PC binary built without the simulator has none.
+pub type InternalSim = dyn Fn(&CellConfig) -> Result<Box<dyn robot_bridge::Backend>>;
+
+/// Run the bridge until a termination signal arrives; `backend` replaces the config file's,
+/// `internal_sim` makes the `internal-sim` backend when the binary has one.
+pub fn run(
+    common: &Common,
+    backend: Option<BackendKind>,
+    internal_sim: Option<&InternalSim>,
+) -> Result<()> {
     let mut cfg: BridgeNodeConfig = common.config()?;
     if let Some(b) = backend {
         cfg.backend = b;
     }
     cfg.validate()?;
-    // The cell's tool (the scenario's `[robot]`) for the whole-arm monitor and guard.
-    cfg.bridge.tool = common.scenario()?.0.robot.tool();
+    let cell = common.cell()?;
+    cfg.bridge = bridge_config(&cfg.bridge, &cell);
     crate::common::apply_rt(&cfg.rt)?;
     if let Err(e) = msgs::rt::set_timer_slack_ns(1) {
         tracing::warn!("timer slack not set: {e}");
@@ -176,13 +196,12 @@ pub fn run(common: &Common, backend: Option<BackendKind>) -> Result<()> {
     let ipc = Ipc::new("robot_bridge", &common.prefix)?;
     let mut backend = match cfg.backend {
         BackendKind::Sim => AnyBackend::Ipc(Box::new(IpcBackend::new(&ipc)?)),
-        BackendKind::InternalSim => {
-            let (sc, _) = common.scenario()?;
-            let first = planner::Planner::new(sc.planner.clone(), sc.task.clone())?
-                .last()
-                .position;
-            AnyBackend::Sim(Box::new(SimBackend::new(PandaConfig::resting_at(&first)?)))
-        }
+        BackendKind::InternalSim => match internal_sim {
+            Some(make) => AnyBackend::Provided(make(&cell)?),
+            None => bail!(
+                "backend internal-sim: this hrc was built without the simulator (`sim` feature)"
+            ),
+        },
         #[cfg(feature = "franka")]
         BackendKind::Franka => AnyBackend::Franka(Box::new(
             robot_bridge::franka::FrankaBackend::connect(robot_bridge::franka::FrankaConfig {

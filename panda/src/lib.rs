@@ -12,7 +12,9 @@ pub mod errors;
 pub mod kinematics;
 pub mod pose;
 pub mod spec;
+pub mod workspace;
 
 pub use errors::PandaError;
 pub use pose::{from_matrix, to_matrix};
 pub use spec::*;
+pub use workspace::{Workspace, stopping_speed};

@@ -12,7 +12,11 @@
 //! 8. Advance the phase (eq. 9) and evaluate the deformed, time-scaled curve: position,
 //!    velocity and acceleration including the motion of the control points themselves.
 //!
-//! [`Planner::step_capped`] is that list, one named method per equation.
+//! [`Planner::step_capped`] is that list, one named method per equation. The avoidance layer
+//! ([`crate::avoidance`], rules A1–A10) meets it at named hooks where a rule replaces part of
+//! an equation (the covariance of eq. 5 and 8, eq. 5's direction, eq. 9's `alpha_hat`) and in
+//! a post-stage (the stopping rules before eq. 10b, evasion, bypass and guards on the curve's
+//! point); with the layer off these are the paper's equations as printed.
 //!
 //! [`Planner::step`] works on buffers sized at construction and allocates nothing.
 
@@ -21,10 +25,7 @@ use std::time::Instant;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::PlannerError;
-use crate::avoidance::{
-    ArmMotion, Evasion, HandPoint, arm_guard, arm_separation_scale, graded_speed_scale, guard,
-    separation_scale,
-};
+use crate::avoidance::Avoidance;
 use crate::bspline::{Basis, ORDER};
 use crate::config::{PlannerConfig, StateSource};
 use crate::dynamics::{ControlPointDynamics, MassSpringDamper};
@@ -34,7 +35,7 @@ use crate::repulsion::RepulsionSource;
 use crate::stats::{is_spd_semi, spd_inverse};
 use crate::task::TaskConfig;
 use crate::timing::{Direction, Phase, PhaseRates};
-use crate::xi::{blend_alpha, stiffness_scale};
+use crate::xi::{blend_alpha, deformation_share, stiffness_scale};
 
 /// One obstacle point: the estimate `N(mean, cov)` now or predicted ahead.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,8 +70,8 @@ impl ObstaclePoint {
 pub struct RobotInput {
     /// Measured EE position (m); required by `state_source = "filter"`.
     pub ee_position: Option<Vector3<f64>>,
-    /// Measured joint positions (rad): where the whole arm is (deviation 5; without them only
-    /// the flange is seen).
+    /// Measured joint positions (rad): where the whole arm is (A9, A10; without them only the
+    /// flange is seen).
     pub joints: Option<[f64; 7]>,
 }
 
@@ -97,12 +98,12 @@ pub struct Setpoint {
     pub alpha: f64,
     /// Speed scale from the HMM before the blend (eq. 9).
     pub alpha_hat: f64,
-    /// Speed scale of the stopping-distance rule before the blend (§9; 1 without avoidance),
-    /// the flange's and the whole arm's together.
+    /// Speed scale of the stopping-distance rules before the blend (A3, A9; 1 without
+    /// avoidance), the flange's and the whole arm's together.
     pub alpha_sep: f64,
-    /// The whole arm's part of it (deviation 5; 1 without joints or with it off).
+    /// The whole arm's part of it (A9; 1 without joints or with it off).
     pub alpha_arm: f64,
-    /// Offset of the command from the deformed curve: evasion and guard (§9; m).
+    /// Offset of the command from the deformed curve: evasion, bypass and guards (A6–A10; m).
     pub offset: Vector3<f64>,
     /// Control-point index of the robot's HMM state.
     pub state: usize,
@@ -141,12 +142,8 @@ pub struct Planner {
     // Scratch, sized at construction.
     forces: Vec<Vector3<f64>>,
     sources: Vec<RepulsionSource>,
-    hand: Vec<HandPoint>,
-    evasion: Evasion,
-    arm_model: panda::arm::ArmModel,
-    /// The arm at this step's measured joints and its elbow-held rate map, when deviation 5
-    /// applies (set by the whole-arm rule, used by the guard).
-    arm_now: Option<(panda::arm::ArmPose, nalgebra::Matrix6x3<f64>)>,
+    /// The avoidance layer (A1–A10).
+    avoidance: Avoidance,
     ahead: Vec<Prepared>,
     log_emission: Vec<f64>,
     out: Setpoint,
@@ -205,10 +202,7 @@ impl Planner {
             displaced: nominal.clone(),
             forces: vec![Vector3::zeros(); n],
             sources: Vec::with_capacity(cap),
-            hand: Vec::with_capacity(cap),
-            evasion: Evasion::default(),
-            arm_model: panda::arm::ArmModel::default(),
-            arm_now: None,
+            avoidance: Avoidance::new(cfg.avoidance, cap),
             ahead: Vec::with_capacity(cap),
             log_emission: vec![0.0; n],
             cfg,
@@ -345,15 +339,25 @@ impl Planner {
         best_u
     }
 
-    /// Use `model` for the whole arm (deviation 5): the cell's tool. The Panda without a tool by
+    /// Use `model` for the whole arm (A9, A10): the cell's tool. The Panda without a tool by
     /// default.
     pub fn set_arm_model(&mut self, model: panda::arm::ArmModel) {
-        self.arm_model = model;
+        self.avoidance.set_arm_model(model);
     }
 
     /// The arm model in use.
     pub fn arm_model(&self) -> &panda::arm::ArmModel {
-        &self.arm_model
+        self.avoidance.arm_model()
+    }
+
+    /// Keep the command inside `ws` (the cell's workspace box; the default box without it).
+    pub fn set_workspace(&mut self, ws: panda::Workspace) {
+        self.avoidance.set_workspace(ws);
+    }
+
+    /// The avoidance layer.
+    pub fn avoidance(&self) -> &Avoidance {
+        &self.avoidance
     }
 
     /// One planner step of length `dt` (s) with the obstacle points of this instant (the
@@ -382,7 +386,7 @@ impl Planner {
             return Err(PlannerError::InvalidAlphaCap { cap: alpha_cap });
         }
         self.validate_inputs(obstacles, robot, dt)?;
-        self.prepare_hand(obstacles);
+        self.avoidance.prepare(obstacles); // the avoidance rules' input (A3, A4)
         self.repel(obstacles); // eq. (5)
         self.move_control_points(dt); // eq. (6), (10a)
         self.gmm.update(&self.displaced); // eq. (7)
@@ -390,8 +394,7 @@ impl Planner {
         let behind = self.transitions(obstacles, u_robot); // eq. (8)
         let k_robot = self.hmm.state();
         let alpha_hat = self.speed_scale(u_robot); // eq. (9)
-        let alpha_arm = self.arm_separation_scale(robot); // §9, deviation 5: the whole arm
-        let alpha_sep = self.separation_scale().min(alpha_arm); // §9, the stopping-distance rule
+        let (alpha_sep, alpha_arm) = self.separation(robot); // A3, A9: the stopping rules
         self.out.alpha_sep = alpha_sep;
         self.out.alpha_arm = alpha_arm;
         let alpha_dot = self.blend_alpha(alpha_hat, alpha_sep, alpha_cap, dt); // eq. (10b)
@@ -401,69 +404,13 @@ impl Planner {
         Ok(&self.out)
     }
 
-    /// The obstacle points as the avoidance sees them (inflated by their uncertainty).
-    fn prepare_hand(&mut self, obstacles: &[ObstaclePoint]) {
-        let k = self.cfg.avoidance.uncertainty_k;
-        let cap = k * self.cfg.avoidance.obstacle_radius_cap_m;
-        self.hand.clear();
-        for o in obstacles {
-            let mut h = HandPoint::new(o.mean, &o.cov, o.velocity, o.horizon_s, k);
-            let av = &self.cfg.avoidance;
-            let unseen = (o.age_s - av.unseen_grace_s).max(0.0);
-            // A seen estimate keeps its whole uncertainty. A prediction's is capped: its spread
-            // is mostly the model's process noise. So is an unseen hand's, whose coasting
-            // covariance grows without bound (a CA track is metres wide within a second).
-            if o.horizon_s > 0.0 || unseen > 0.0 {
-                h.radius = h.radius.min(cap);
-            }
-            if unseen > 0.0 {
-                // Unseen for longer than the grace: anywhere it could have reached since it was
-                // last seen (SaRA's reachable set, a sphere) — not where its last velocity would
-                // have carried it (a reach decelerates at its end) — up to `unseen_reach_m` (a
-                // hand that left the view far from the robot has left; one lost near it keeps
-                // the robot cautious).
-                h.mean = o.mean - o.velocity * (unseen + o.horizon_s);
-                h.radius +=
-                    (av.unseen_hand_speed_mps * (unseen + o.horizon_s)).min(av.unseen_reach_m);
-                h.velocity = Vector3::zeros();
-            }
-            self.hand.push(h);
-        }
-    }
-
-    /// The obstacle covariance eq. (5) and (8) use: the point's, but with avoidance scaled down
-    /// so that no deviation exceeds `obstacle_sigma_cap_m` (§9): the predictions' spread is
-    /// mostly the motion model's process noise (13 cm at 0.3 s), and an unseen hand's grows
-    /// without bound; either would stop the robot and push its path hard for a hand far away.
-    /// The uncertainty is the stopping rule's business (the hand's inflated radius, an unseen
-    /// hand's reachable region).
-    fn obstacle_cov(&self, o: &ObstaclePoint) -> Matrix3<f64> {
-        let av = &self.cfg.avoidance;
-        let cov = &o.cov;
-        if !av.enabled {
-            return *cov;
-        }
-        let max = cov[(0, 0)].max(cov[(1, 1)]).max(cov[(2, 2)]);
-        let cap = av.obstacle_sigma_cap_m * av.obstacle_sigma_cap_m;
-        if max > cap { cov * (cap / max) } else { *cov }
-    }
-
-    /// How much of the deformation `xi` leaves (eq. 10a's stiffening, as a fraction).
-    fn deformation_share(&self) -> f64 {
-        if self.cfg.xi <= 0.0 {
-            0.0
-        } else {
-            (2.0 * self.cfg.xi).min(1.0)
-        }
-    }
-
     /// Eq. (5): the repulsive force on every displaced control point from the worst obstacle
     /// point, `Sigma_obs` being the estimate's covariance plus the hand extent.
     fn repel(&mut self, obstacles: &[ObstaclePoint]) {
         let hand = self.hand_cov();
         self.sources.clear();
         for o in obstacles {
-            let cov = self.obstacle_cov(o);
+            let cov = self.avoidance.covariance(o); // hook: A2
             // PSD plus the hand extent is SPD; with a zero extent and a singular estimate fall
             // back to a 1 mm deviation rather than dividing by zero.
             let cov_inv = spd_inverse(&(cov + hand))
@@ -475,8 +422,7 @@ impl Planner {
                 velocity: o.velocity,
             });
         }
-        let av = &self.cfg.avoidance;
-        let across = av.enabled.then_some(av.min_hand_speed_mps);
+        let across = self.avoidance.repulsion_across(); // hook: A5
         for (f, x) in self.forces.iter_mut().zip(&self.displaced) {
             *f = self.cfg.repulsion.force(x, &self.sources, across);
         }
@@ -539,7 +485,7 @@ impl Planner {
             } else {
                 self.ahead.push(Prepared {
                     mean: o.mean,
-                    cov: self.obstacle_cov(o),
+                    cov: self.avoidance.covariance(o), // hook: A2
                 });
             }
         }
@@ -557,26 +503,20 @@ impl Planner {
     }
 
     /// Eq. (9): `alpha_hat` from the robot's state and the lookahead (the paper's worst case
-    /// over a window of states), or graded over the states by the robot's progress `u`
-    /// (avoidance, `docs/design.md` §9).
+    /// over a window of states), or graded over the states by the robot's progress `u` (the
+    /// hook of A1).
     fn speed_scale(&self, u: f64) -> f64 {
-        let av = &self.cfg.avoidance;
-        let alpha_hat = if av.enabled {
-            graded_speed_scale(
-                self.hmm.advance(),
-                self.gmm.greville(),
-                u,
-                av.fade_in_states,
-                av.fade_out_states,
-            )
-        } else {
-            speed_scale(
-                self.hmm.advance(),
-                self.hmm.state(),
-                self.cfg.lookahead_states,
-                self.cfg.alpha_stop_below,
-            )
-        };
+        let alpha_hat = self
+            .avoidance
+            .alpha_hat(self.hmm.advance(), self.gmm.greville(), u)
+            .unwrap_or_else(|| {
+                speed_scale(
+                    self.hmm.advance(),
+                    self.hmm.state(),
+                    self.cfg.lookahead_states,
+                    self.cfg.alpha_stop_below,
+                )
+            });
         if alpha_hat < self.cfg.alpha_stop_below {
             0.0
         } else {
@@ -596,41 +536,21 @@ impl Planner {
         dp * (self.direction.sign() * rates.du)
     }
 
-    /// The stopping-distance rule (§9); 1 without avoidance.
-    fn separation_scale(&self) -> f64 {
-        let av = &self.cfg.avoidance;
-        if !av.enabled || self.hand.is_empty() || self.out.done {
-            return 1.0;
-        }
-        let v_path = self.path_velocity();
-        let x = self.out.position;
-        separation_scale(&self.hand, &x, &self.out.velocity, &v_path, av)
-    }
-
-    /// The stopping-distance rule for the whole arm (deviation 5); 1 without avoidance, with it
-    /// off, without joints, or where the arm is singular (the bridge brakes it there).
-    fn arm_separation_scale(&mut self, robot: &RobotInput) -> f64 {
-        self.arm_now = None;
-        let av = &self.cfg.avoidance;
-        let Some(q) = robot.joints else {
-            return 1.0;
+    /// The avoidance layer's stopping rules (A3 for the flange, A9 for the whole arm at the
+    /// measured joints): `(alpha_sep, alpha_arm)`, 1 for rules that are off.
+    fn separation(&mut self, robot: &RobotInput) -> (f64, f64) {
+        let v_path = if self.avoidance.sees_hand() && !self.out.done {
+            self.path_velocity()
+        } else {
+            Vector3::zeros()
         };
-        if !av.enabled || !av.arm || self.hand.is_empty() || self.out.done {
-            return 1.0;
-        }
-        let q = panda::kinematics::Joints::from_row_slice(&q);
-        let (j, _) = panda::kinematics::jacobian(&q);
-        let Some(m) = panda::kinematics::elbow_held_map(&j) else {
-            return 1.0;
-        };
-        let v_path = self.path_velocity();
-        let arm = ArmMotion {
-            pose: self.arm_model.place(&q),
-            dq_now: panda::kinematics::elbow_held_rates(&m, &self.out.velocity),
-            dq_path: panda::kinematics::elbow_held_rates(&m, &v_path),
-        };
-        self.arm_now = Some((arm.pose, m));
-        arm_separation_scale(&self.hand, &arm, &v_path, &self.cfg.avoidance)
+        self.avoidance.separation(
+            robot.joints.as_ref(),
+            &self.out.position,
+            &self.out.velocity,
+            &v_path,
+            self.out.done,
+        )
     }
 
     /// Eq. (10b) and the rate limits: the new `alpha` from `alpha_hat`, the stopping-distance
@@ -676,57 +596,6 @@ impl Planner {
         (rates, pass, all_done)
     }
 
-    /// The evasion offset and the guard (§9) on the curve point `c` (velocity `v`,
-    /// acceleration `a`): the commanded point, velocity and acceleration.
-    fn evade(
-        &mut self,
-        c: Vector3<f64>,
-        v: Vector3<f64>,
-        a: Vector3<f64>,
-        dt: f64,
-    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        let av = self.cfg.avoidance;
-        let share = self.deformation_share();
-        if !av.enabled || share == 0.0 {
-            return (c, v, a);
-        }
-        let now = self
-            .hand
-            .iter()
-            .find(|h| h.horizon_s == 0.0)
-            .or(self.hand.first())
-            .copied();
-        let strength = if av.evade { share } else { 0.0 };
-        // The path's direction, for the bypass of a still hand; no work without a hand.
-        let tangent = now.map_or(Vector3::zeros(), |_| self.path_velocity());
-        self.evasion
-            .retarget(&c, &tangent, now.as_ref(), strength, &av);
-        self.evasion.advance(&c, &v, dt, &av);
-        // The guard's braking envelope on the whole command (curve and offset): the velocity
-        // it removes is taken out of the offset's, so the command slides round the hand.
-        let e = &mut self.evasion;
-        let prev = self.out.position;
-        let mut vel = v + e.velocity;
-        let near = self.hand.iter().filter(|h| h.horizon_s <= 0.1);
-        let mut removed = Vector3::zeros();
-        if let Some((pose, m)) = &self.arm_now {
-            // The whole arm first (deviation 5): no command velocity that brings the arm's
-            // nearest point towards a hand faster than it could stop short of it; then the
-            // flange's own rule, which has the last word.
-            let gap = av.guard_m - av.hand_radius_m - self.arm_model.flange_radius();
-            let near_arm = self.hand.iter().filter(|h| h.horizon_s <= 0.1);
-            removed += arm_guard(near_arm, pose, m, &mut vel, gap, &av);
-        }
-        removed += guard(near, &prev, &mut vel, av.guard_m, av.brake_decel_mps2);
-        if removed != Vector3::zeros() {
-            let dv = -removed;
-            e.offset += dv * dt;
-            e.velocity += dv;
-            e.acceleration += dv / dt;
-        }
-        (c + e.offset, vel, a + e.acceleration)
-    }
-
     /// The deformed, time-scaled curve and its time derivatives, including the motion of the
     /// control points: `p = Σ P_j β_j(s)`, `ṗ = Σ P_j β_j' ṡ + Σ ḋ_j β_j`, and so on.
     fn output(
@@ -753,7 +622,15 @@ impl Planner {
             v += pj * (b1 * sd) + st.v * b0;
             a += pj * (b2 * sd * sd + b1 * sdd) + st.v * (2.0 * b1 * sd) + st.a * b0;
         }
-        let (p, v, a) = self.evade(p, v, a, dt);
+        // The avoidance layer's post-stage (A6, A7, A8, A10) on the curve's point.
+        let share = deformation_share(self.cfg.xi);
+        let tangent = if self.avoidance.wants_tangent(share) {
+            self.path_velocity()
+        } else {
+            Vector3::zeros()
+        };
+        let prev = self.out.position;
+        let (p, v, a) = self.avoidance.command(p, v, a, &prev, &tangent, share, dt);
         let states = self.dynamics.states();
         let out = &mut self.out;
         out.time += dt;
@@ -766,7 +643,7 @@ impl Planner {
         out.done = all_done;
         out.alpha = self.alpha;
         out.alpha_hat = alpha_hat;
-        out.offset = self.evasion.offset;
+        out.offset = self.avoidance.offset();
         out.state = self.direction.point_of_state(k_robot, n);
         for (d, st) in out.displacements.iter_mut().zip(states) {
             *d = st.d;

@@ -147,4 +147,12 @@ impl TaskConfig {
             (None, None) => unreachable!("validated"),
         }
     }
+
+    /// Where every pass of the task starts its first time: the curve at `s = 0` (the first
+    /// control point of the clamped spline), the planner's first setpoint. The robot of a
+    /// simulation rests here at the start.
+    pub fn start_point(&self) -> Result<Vector3<f64>, PlannerError> {
+        let nominal = self.nominal_control_points()?;
+        Ok(Basis::clamped_uniform(nominal.len())?.eval(&nominal, 0.0).p)
+    }
 }

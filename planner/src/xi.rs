@@ -20,14 +20,19 @@ pub fn check(xi: f64) -> Result<f64, crate::PlannerError> {
     }
 }
 
-/// Factor applied to `(m, b, k)` by eq. (10a); `None` means rigid (`xi = 0`).
+/// How much of the deformation `xi` leaves, `min(1, 2 xi)` (0 at `xi = 0`): eq. (10a)'s
+/// stiffening as a fraction, the one definition of the `2 xi` split. The avoidance layer scales
+/// its deformation-like rules (evasion, bypass, guards) by it.
+pub fn deformation_share(xi: f64) -> f64 {
+    if xi <= 0.0 { 0.0 } else { (2.0 * xi).min(1.0) }
+}
+
+/// Factor applied to `(m, b, k)` by eq. (10a), `1 / deformation_share` bounded by `max_scale`;
+/// `None` means rigid (`xi = 0`).
 pub fn stiffness_scale(xi: f64, max_scale: f64) -> Option<f64> {
-    if xi <= 0.0 {
-        None
-    } else if xi < 0.5 {
-        Some((1.0 / (2.0 * xi)).min(max_scale))
-    } else {
-        Some(1.0)
+    match deformation_share(xi) {
+        0.0 => None,
+        share => Some((1.0 / share).min(max_scale)),
     }
 }
 

@@ -23,11 +23,6 @@ pub enum FilterKind {
     Ruckig,
 }
 
-/// Lower corner of the default workspace box (m).
-pub const WORKSPACE_MIN: [f64; 3] = [0.30, -0.36, 0.18];
-/// Upper corner of the default workspace box (m).
-pub const WORKSPACE_MAX: [f64; 3] = [0.60, 0.36, 0.50];
-
 /// Bridge parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -49,10 +44,6 @@ pub struct BridgeConfig {
     pub setpoint_timeout_s: f64,
     /// An obstacle estimate older than this triggers the watchdog (s).
     pub obstacle_timeout_s: f64,
-    /// Workspace box, lower corner (m).
-    pub workspace_min: [f64; 3],
-    /// Workspace box, upper corner (m).
-    pub workspace_max: [f64; 3],
     /// Speed and separation monitoring.
     pub ssm: SsmConfig,
     /// With a hand tracked nearer than this to the command, the command never moves towards
@@ -60,9 +51,13 @@ pub struct BridgeConfig {
     /// robot must not close in on a person.
     pub guard_m: f64,
     /// The tool on the flange, for the whole-arm distance (not in the bridge's file: it is the
-    /// cell's, from the scenario's `[robot]`).
+    /// cell's `[robot]`).
     #[serde(skip)]
     pub tool: panda::arm::Tool,
+    /// The workspace box setpoints are clamped into and the command brakes before (not in the
+    /// bridge's file: it is the cell's `[workspace]`, the planner's too).
+    #[serde(skip)]
+    pub workspace: panda::Workspace,
 }
 
 impl Default for BridgeConfig {
@@ -76,14 +71,10 @@ impl Default for BridgeConfig {
             joint_margin: 0.6,
             setpoint_timeout_s: 0.05,
             obstacle_timeout_s: 0.5,
-            // The region in front of the robot the flange (pointing down) may reach: the
-            // joint-aware limits keep the joints within their limits anywhere in it, and the
-            // adversarial test drives every corner of it.
-            workspace_min: WORKSPACE_MIN,
-            workspace_max: WORKSPACE_MAX,
             ssm: SsmConfig::default(),
             guard_m: 0.13,
             tool: panda::arm::Tool::default(),
+            workspace: panda::Workspace::default(),
         }
     }
 }
@@ -122,16 +113,7 @@ impl BridgeConfig {
                 return Err(format!("{f} must be in (0, {max}] s, got {v}"));
             }
         }
-        let ok = (0..3).all(|i| {
-            self.workspace_min[i].is_finite()
-                && self.workspace_max[i].is_finite()
-                && self.workspace_min[i] < self.workspace_max[i]
-        });
-        if !ok {
-            return Err(
-                "bridge.workspace_min must be finite and below bridge.workspace_max".into(),
-            );
-        }
+        self.workspace.validate()?;
         self.ssm.validate()
     }
 }
@@ -332,11 +314,7 @@ impl Bridge {
         if self.setpoint.is_some_and(|s| sp.stamp < s.stamp) {
             return; // older than what we have
         }
-        let (lo, hi) = (
-            Vector3::from(self.cfg.workspace_min),
-            Vector3::from(self.cfg.workspace_max),
-        );
-        let clamped = sp.position.zip_zip_map(&lo, &hi, |v, l, h| v.clamp(l, h));
+        let clamped = self.cfg.workspace.clamp(&sp.position);
         let mut s = *sp;
         if clamped != sp.position {
             self.counters.clamped_workspace += 1;
@@ -428,7 +406,7 @@ impl Bridge {
                 scale,
                 &Bounds {
                     joints: self.joints.as_ref(),
-                    workspace: Some(&(self.cfg.workspace_min, self.cfg.workspace_max)),
+                    workspace: Some(&self.cfg.workspace),
                     no_approach: no_approach.as_ref(),
                 },
                 dt,

@@ -136,7 +136,7 @@ pub struct Bounds<'a> {
     pub joints: Option<&'a JointMap>,
     /// The workspace box (lower and upper corners): towards each face no faster than the
     /// command can still stop inside it.
-    pub workspace: Option<&'a ([f64; 3], [f64; 3])>,
+    pub workspace: Option<&'a panda::Workspace>,
     /// A unit vector the command must not move along (towards a hand inside the guard).
     pub no_approach: Option<&'a Vector3<f64>>,
 }
@@ -182,7 +182,7 @@ impl SecondOrderFilter {
         // Towards a face of the box, no faster than can stop before it (braking at half what
         // the joints allow along the axis, as the approach of a far setpoint does).
         let face_speed = |d: &Vector3<f64>| {
-            let Some((lo, hi)) = workspace else {
+            let Some(panda::Workspace { min: lo, max: hi }) = workspace else {
                 return f64::INFINITY;
             };
             let n = d.norm();

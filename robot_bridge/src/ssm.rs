@@ -195,12 +195,7 @@ impl SsmConfig {
             + self.robot_uncertainty_m;
         let s_p = fixed + towards * tr + towards * ts / 2.0;
         let free = d - fixed;
-        let a = self.braking_decel;
-        let allowed = if free <= 0.0 {
-            0.0
-        } else {
-            ((a * tr).powi(2) + 2.0 * a * free).sqrt() - a * tr
-        };
+        let allowed = panda::stopping_speed(free, self.braking_decel, tr);
         let speed_scale = if towards > 1e-9 {
             (allowed / towards).min(1.0)
         } else {

@@ -75,7 +75,7 @@ def reach(name, desc, seed, at_s, frm, to, start, move, hold, leave=0.8, tremor=
     if tremor:
         lines += ["", "[hand_tremor]", f"amplitude_m = {tremor}", f"seed = {seed}"]
     if camera:
-        lines += ["", "[camera]"] + camera
+        lines += ["", "[sim_camera]"] + camera
     return "\n".join(lines) + "\n"
 
 

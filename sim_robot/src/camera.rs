@@ -14,7 +14,7 @@ use nalgebra::Vector3;
 use perception::{Extrinsics, MarkerObservation};
 use serde::{Deserialize, Serialize};
 
-use crate::imaging::{RenderedCamera, VisionConfig};
+use crate::imaging::{RenderedCamera, TagMotion, VisionConfig};
 use crate::rng::Rng;
 
 /// Where the camera's observations come from.
@@ -24,7 +24,8 @@ pub enum CameraSource {
     /// The true marker position plus the configured noise, outliers and field of view.
     #[default]
     Markers,
-    /// Rendered frames measured by the AprilTag detector (the scenario's `[vision]` table).
+    /// Rendered frames measured by the AprilTag detector (`render`, `tag` and the cell's
+    /// `[camera]`).
     Rendered,
 }
 
@@ -58,6 +59,10 @@ pub struct CameraConfig {
     pub min_range_m: f64,
     /// Farthest visible depth (m).
     pub max_range_m: f64,
+    /// The rendered camera's images (`source = "rendered"`).
+    pub render: tag_render::RenderConfig,
+    /// How the marker moves on the hand (`source = "rendered"`).
+    pub tag: TagMotion,
 }
 
 impl Default for CameraConfig {
@@ -77,6 +82,8 @@ impl Default for CameraConfig {
             fov_v_deg: 42.0,
             min_range_m: 0.2,
             max_range_m: 3.0,
+            render: tag_render::RenderConfig::default(),
+            tag: TagMotion::default(),
         }
     }
 }
@@ -88,41 +95,44 @@ impl CameraConfig {
         let prob = |v: f64| (0.0..=1.0).contains(&v);
         let checks: [(&str, bool); 11] = [
             // A real camera: at most 1000 frames per second (a faster one would only spin).
-            ("camera.fps", pos(self.fps) && self.fps <= 1000.0),
+            ("sim_camera.fps", pos(self.fps) && self.fps <= 1000.0),
             (
-                "camera.latency_s",
+                "sim_camera.latency_s",
                 self.latency_s.is_finite() && self.latency_s >= 0.0,
             ),
             (
-                "camera.noise_sigma_m",
+                "sim_camera.noise_sigma_m",
                 self.noise_sigma_m
                     .iter()
                     .all(|&v| v.is_finite() && v >= 0.0),
             ),
-            ("camera.outlier_prob", prob(self.outlier_prob)),
+            ("sim_camera.outlier_prob", prob(self.outlier_prob)),
             (
-                "camera.outlier_max_m",
+                "sim_camera.outlier_max_m",
                 self.outlier_max_m.is_finite() && self.outlier_max_m >= 0.01,
             ),
-            ("camera.dropout_start_prob", prob(self.dropout_start_prob)),
             (
-                "camera.dropout_mean_frames",
+                "sim_camera.dropout_start_prob",
+                prob(self.dropout_start_prob),
+            ),
+            (
+                "sim_camera.dropout_mean_frames",
                 self.dropout_mean_frames.is_finite() && self.dropout_mean_frames >= 1.0,
             ),
             (
-                "camera.fov_h_deg",
+                "sim_camera.fov_h_deg",
                 pos(self.fov_h_deg) && self.fov_h_deg < 180.0,
             ),
             (
-                "camera.fov_v_deg",
+                "sim_camera.fov_v_deg",
                 pos(self.fov_v_deg) && self.fov_v_deg < 180.0,
             ),
             (
-                "camera.min_range_m",
+                "sim_camera.min_range_m",
                 self.min_range_m.is_finite() && self.min_range_m >= 0.0,
             ),
             (
-                "camera.max_range_m",
+                "sim_camera.max_range_m",
                 self.max_range_m.is_finite() && self.max_range_m > self.min_range_m,
             ),
         ];
@@ -193,7 +203,7 @@ impl SimCamera {
     }
 
     /// The camera `cfg.source` asks for: the noise model, or rendered frames measured by the
-    /// detector with the `vision` settings.
+    /// detector with the `vision` settings (`Scenario::vision`).
     pub fn with_source(
         cfg: CameraConfig,
         vision: &VisionConfig,

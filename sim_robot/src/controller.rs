@@ -65,6 +65,14 @@ impl Default for PandaConfig {
 pub struct OutOfReach(pub [f64; 3]);
 
 impl PandaConfig {
+    /// A Panda resting where `task` starts ([`planner::TaskConfig::start_point`]): how every
+    /// simulated robot (the cell, the lockstep engine, the fake Panda, the bridge's
+    /// `internal-sim`) starts a run.
+    pub fn at_task_start(task: &planner::TaskConfig) -> anyhow::Result<Self> {
+        let p = task.start_point()?;
+        Ok(Self::resting_at(&p)?)
+    }
+
     /// A Panda resting with its flange at `p` and the ready pose's orientation (pointing down),
     /// the joints found by inverse kinematics walked from the ready pose in 1 mm steps so that
     /// the solution stays on the ready pose's branch.

@@ -10,9 +10,9 @@
 
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
+use tag_render::{Lighting, RenderConfig, Renderer, facing_camera};
 use vision::{
-    DetectCounters, DetectorConfig, Frame, Intrinsics, Lighting, RenderConfig, Renderer,
-    TagDetector, family::FamilyLayout, render::facing_camera,
+    DetectCounters, DetectorConfig, Frame, Intrinsics, TagDetector, family::FamilyLayout,
 };
 
 /// How the marker moves on the hand.
@@ -40,9 +40,10 @@ impl Default for TagMotion {
     }
 }
 
-/// The rendered camera's settings: the `[vision]` table of a scenario.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// The rendered camera's settings, assembled by `Scenario::vision`: the cell camera's
+/// intrinsics and marker (`[camera]`) and the simulated camera's images (`[sim_camera]`'s
+/// `render` and `tag`).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct VisionConfig {
     /// The camera's intrinsics (the true ones render; the detector uses the same, i.e. a
     /// perfect calibration).
@@ -60,21 +61,23 @@ impl VisionConfig {
     pub fn validate(&self) -> Result<(), String> {
         self.intrinsics
             .validate()
-            .map_err(|e| format!("vision.{e}"))?;
-        self.render.validate().map_err(|e| format!("vision.{e}"))?;
+            .map_err(|e| format!("camera.{e}"))?;
+        self.render
+            .validate()
+            .map_err(|e| format!("sim_camera.{e}"))?;
         self.detector
             .validate()
-            .map_err(|e| format!("vision.{e}"))?;
+            .map_err(|e| format!("camera.{e}"))?;
         let t = &self.tag;
         let per = |v: f64| v.is_finite() && v > 0.0;
         let checks = [
             (
-                "vision.tag.max_tilt_deg",
+                "sim_camera.tag.max_tilt_deg",
                 t.max_tilt_deg.is_finite() && (0.0..=85.0).contains(&t.max_tilt_deg),
             ),
-            ("vision.tag.tilt_period_s", per(t.tilt_period_s)),
-            ("vision.tag.axis_period_s", per(t.axis_period_s)),
-            ("vision.tag.roll_period_s", per(t.roll_period_s)),
+            ("sim_camera.tag.tilt_period_s", per(t.tilt_period_s)),
+            ("sim_camera.tag.axis_period_s", per(t.axis_period_s)),
+            ("sim_camera.tag.roll_period_s", per(t.roll_period_s)),
         ];
         match checks.iter().find(|(_, ok)| !ok) {
             Some((f, _)) => Err(format!("{f} is out of range")),
@@ -99,7 +102,7 @@ impl RenderedScene {
         let family = FamilyLayout::by_name(&cfg.detector.family).expect("validated");
         let renderer = Renderer::new(
             cfg.intrinsics,
-            cfg.render.clone(),
+            cfg.render,
             family,
             cfg.detector.tag_id,
             cfg.detector.tag_size_m,

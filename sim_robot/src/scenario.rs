@@ -1,10 +1,14 @@
-//! Scenario files (TOML): the task, the operator's hand, the camera, and the planner and
-//! perception settings, plus the time limits that judge a run. Format: `docs/scenarios.md`.
-//! The default suite lives in `sim_robot/scenarios/`.
+//! Scenario files (TOML): a cell (the task, planner, perception, camera, robot and workspace
+//! the control PC runs with: `nodes::cell::CellConfig`) plus the simulated world — the
+//! operator's hand, the simulated camera, the seed — and the time limits that judge a run.
+//! A scenario holds its cell's tables itself or names a cell file (`cell = "…"`, relative to
+//! the scenario). Format: `docs/scenarios.md`. The default suite lives in
+//! `sim_robot/scenarios/`.
 
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
+use nodes::cell::{CameraCalibration, CellConfig, RobotCell, read_config_text};
 use perception::TrackerConfig;
 use planner::bspline::Basis;
 use planner::{PlannerConfig, TaskConfig};
@@ -14,79 +18,96 @@ use crate::camera::CameraConfig;
 use crate::imaging::VisionConfig;
 use crate::operator::{Anchor, HandMotion, HandTrajectory, Tremor};
 
-/// A scenario.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// The built-in default scenario of `hrc sim` (the paper's first snapshot).
+pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/02_hand_above_ee.toml");
+
+/// A scenario: a cell and a simulated world.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
     /// Short name (the file stem by convention).
     pub name: String,
     /// What it exercises.
-    #[serde(default)]
     pub description: String,
     /// Seed of the camera noise (and of anything else random but the hand's own seed).
-    #[serde(default)]
     pub seed: u64,
     /// Longest simulated time (s).
     pub max_duration_s: f64,
     /// After the hand has left, the passes must be done within this (s).
     pub completion_budget_s: f64,
-    /// The task.
-    pub task: TaskConfig,
+    /// The cell the robot works in: what the control PC's processes are given.
+    pub cell: CellConfig,
     /// The operator's hand.
     pub hand: HandMotion,
     /// Optional seeded tremor on top of the hand's motion.
-    #[serde(default)]
     pub hand_tremor: Option<Tremor>,
-    /// The camera.
-    #[serde(default)]
-    pub camera: CameraConfig,
-    /// Planner settings.
-    #[serde(default)]
-    pub planner: PlannerConfig,
-    /// Perception settings.
-    #[serde(default)]
-    pub perception: TrackerConfig,
-    /// The rendered camera (used when `camera.source = "rendered"`).
-    #[serde(default)]
-    pub vision: VisionConfig,
-    /// The robot of the cell: its tool, for the whole-arm distance of the planner, the bridge
-    /// and the metrics.
-    #[serde(default)]
-    pub robot: RobotCell,
+    /// The simulated camera (its true pose, noise and the rendered camera's images).
+    pub sim_camera: CameraConfig,
 }
 
-/// `[robot]`: what the cell's Panda carries on its flange.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RobotCell {
-    /// Tool length beyond the flange along its z axis (m; 0: no tool).
-    pub tool_length_m: f64,
-    /// Tool radius (m).
-    pub tool_radius_m: f64,
+/// The file's layout: the world's keys and the cell's tables (or the cell file's name).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default)]
+    seed: u64,
+    max_duration_s: f64,
+    completion_budget_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cell: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    task: Option<TaskConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    planner: Option<PlannerConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    perception: Option<TrackerConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    camera: Option<CameraCalibration>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    robot: Option<RobotCell>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    workspace: Option<panda::Workspace>,
+    hand: HandMotion,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    hand_tremor: Option<Tremor>,
+    #[serde(default)]
+    sim_camera: CameraConfig,
 }
 
-impl Default for RobotCell {
-    fn default() -> Self {
-        let t = panda::arm::Tool::default();
-        Self {
-            tool_length_m: t.length_m,
-            tool_radius_m: t.radius_m,
+/// The cell's tables a scenario may hold.
+const CELL_TABLES: [&str; 6] = [
+    "task",
+    "planner",
+    "perception",
+    "camera",
+    "robot",
+    "workspace",
+];
+
+impl Serialize for Scenario {
+    /// Self-contained: the cell's tables inline.
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let c = self.cell.clone();
+        ScenarioFile {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            seed: self.seed,
+            max_duration_s: self.max_duration_s,
+            completion_budget_s: self.completion_budget_s,
+            cell: None,
+            task: Some(c.task),
+            planner: Some(c.planner),
+            perception: Some(c.perception),
+            camera: Some(c.camera),
+            robot: Some(c.robot),
+            workspace: Some(c.workspace),
+            hand: self.hand.clone(),
+            hand_tremor: self.hand_tremor,
+            sim_camera: self.sim_camera,
         }
-    }
-}
-
-impl RobotCell {
-    /// The tool.
-    pub fn tool(&self) -> panda::arm::Tool {
-        panda::arm::Tool {
-            length_m: self.tool_length_m,
-            radius_m: self.tool_radius_m,
-        }
-    }
-
-    /// The arm model with the tool.
-    pub fn arm(&self) -> panda::arm::ArmModel {
-        panda::arm::ArmModel::with(self.tool())
+        .serialize(s)
     }
 }
 
@@ -120,29 +141,84 @@ pub enum ScenarioError {
 }
 
 impl Scenario {
-    /// Parse and validate scenario text; `name` is used in errors.
-    pub fn parse(text: &str, name: &str) -> Result<Self, ScenarioError> {
-        let s: Self = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+    /// Parse and validate scenario text; `name` is used in errors, `base_dir` resolves a
+    /// `cell = "…"` file.
+    pub fn parse_in(text: &str, name: &str, base_dir: &Path) -> Result<Self, ScenarioError> {
+        let invalid = |reason: String| ScenarioError::Invalid {
+            path: name.to_string(),
+            reason,
+        };
+        let f: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             path: name.to_string(),
             reason: e.to_string(),
         })?;
-        s.validate().map_err(|reason| ScenarioError::Invalid {
-            path: name.to_string(),
-            reason,
-        })?;
+        let inline = [
+            f.task.is_some(),
+            f.planner.is_some(),
+            f.perception.is_some(),
+            f.camera.is_some(),
+            f.robot.is_some(),
+            f.workspace.is_some(),
+        ];
+        let cell = match &f.cell {
+            Some(file) => {
+                if let Some(i) = inline.iter().position(|&b| b) {
+                    return Err(invalid(format!(
+                        "cell names the cell file {} and [{}] is given too: a scenario either \
+                         names its cell or holds the cell's tables",
+                        file.display(),
+                        CELL_TABLES[i]
+                    )));
+                }
+                CellConfig::load(Some(&base_dir.join(file)))
+                    .map_err(|e| invalid(format!("cell: {e:#}")))?
+            }
+            None => CellConfig {
+                task: f.task.ok_or_else(|| {
+                    invalid(
+                        "task: missing (a scenario holds the cell's [task] and the other cell \
+                         tables, or names a cell file with `cell = \"…\"`)"
+                            .into(),
+                    )
+                })?,
+                planner: f.planner.unwrap_or_default(),
+                perception: f.perception.unwrap_or_default(),
+                camera: f.camera.unwrap_or_default(),
+                robot: f.robot.unwrap_or_default(),
+                workspace: f.workspace.unwrap_or_default(),
+            },
+        };
+        let s = Self {
+            name: f.name,
+            description: f.description,
+            seed: f.seed,
+            max_duration_s: f.max_duration_s,
+            completion_budget_s: f.completion_budget_s,
+            cell,
+            hand: f.hand,
+            hand_tremor: f.hand_tremor,
+            sim_camera: f.sim_camera,
+        };
+        s.validate().map_err(invalid)?;
         Ok(s)
+    }
+
+    /// Parse and validate scenario text whose cell is inline; `name` is used in errors.
+    pub fn parse(text: &str, name: &str) -> Result<Self, ScenarioError> {
+        Self::parse_in(text, name, Path::new("."))
     }
 
     /// Read and validate a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+        let text = read_config_text(path).map_err(|e| ScenarioError::Io {
             path: p.clone(),
-            reason: e.to_string(),
+            reason: format!("{e:#}"),
         })?;
-        let s = Self::parse(&text, &p)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let s = Self::parse_in(&text, &p, dir)?;
         // Build the hand once so that a bad replay file is refused at load time.
-        s.hand_trajectory(path.parent().unwrap_or(Path::new(".")))
+        s.hand_trajectory(dir)
             .map_err(|reason| ScenarioError::Invalid { path: p, reason })?;
         Ok(s)
     }
@@ -179,25 +255,30 @@ impl Scenario {
                 self.completion_budget_s
             ));
         }
-        self.task.validate().map_err(|e| e.to_string())?;
+        self.cell.validate().map_err(|e| format!("{e:#}"))?;
         if let Some(t) = &self.hand_tremor {
             t.validate()?;
         }
-        self.planner
-            .validate()
-            .map_err(|e| e.to_string().replace("field `", "field `planner."))?;
-        self.perception
-            .validate()
-            .map_err(|e| e.to_string().replace("field `", "field `perception."))?;
-        self.camera.validate()?;
-        self.vision.validate()?;
-        self.robot.arm().validate()?;
+        self.sim_camera.validate()?;
+        self.vision().validate()?;
         Ok(())
+    }
+
+    /// The rendered camera's settings: the cell camera's intrinsics and marker (a perfect
+    /// calibration) and the simulated camera's images.
+    pub fn vision(&self) -> VisionConfig {
+        VisionConfig {
+            intrinsics: self.cell.camera.intrinsics,
+            detector: self.cell.camera.detector.clone(),
+            render: self.sim_camera.render,
+            tag: self.sim_camera.tag,
+        }
     }
 
     /// The hand's trajectory, placed on the task's nominal path; `base_dir` resolves replay files.
     pub fn hand_trajectory(&self, base_dir: &Path) -> Result<HandTrajectory, String> {
         let ctrl = self
+            .cell
             .task
             .nominal_control_points()
             .map_err(|e| e.to_string())?;
@@ -225,7 +306,23 @@ impl Scenario {
 
     /// Nominal task time: passes × pass time (s).
     pub fn nominal_task_time_s(&self) -> f64 {
-        self.task.passes as f64 * self.task.pass_time_s
+        self.cell.nominal_task_time_s()
+    }
+}
+
+/// A scenario file (the built-in default scenario without one) and the folder its relative
+/// paths resolve against.
+pub fn load_scenario(path: Option<&Path>) -> anyhow::Result<(Scenario, PathBuf)> {
+    match path {
+        Some(p) => Ok((
+            Scenario::load(p).map_err(anyhow::Error::msg)?,
+            p.parent().map(Path::to_path_buf).unwrap_or_default(),
+        )),
+        None => Ok((
+            Scenario::parse(DEFAULT_SCENARIO, "built-in hand-above-ee")
+                .map_err(anyhow::Error::msg)?,
+            PathBuf::from("."),
+        )),
     }
 }
 
@@ -250,8 +347,8 @@ hold_s = 3
     #[test]
     fn minimal_scenario_parses_with_defaults() {
         let s = Scenario::parse(MINIMAL, "t").unwrap();
-        assert_eq!(s.camera, CameraConfig::default());
-        assert_eq!(s.planner, PlannerConfig::default());
+        assert_eq!(s.sim_camera, CameraConfig::default());
+        assert_eq!(s.cell.planner, PlannerConfig::default());
         let h = s.hand_trajectory(Path::new(".")).unwrap();
         let mid = h.at(3.0).unwrap();
         // A cubic Bézier at s = 0.5: (p0 + 3 p1 + 3 p2 + p3) / 8.
@@ -303,8 +400,8 @@ hold_s = 3
                 "dance",
             ),
             (
-                MINIMAL.replace("[hand]", "[camera]\nfps = 0\n[hand]"),
-                "camera.fps",
+                MINIMAL.replace("[hand]", "[sim_camera]\nfps = 0\n[hand]"),
+                "sim_camera.fps",
             ),
             (
                 MINIMAL.replace("[hand]", "[planner]\nxi = 3\n[hand]"),

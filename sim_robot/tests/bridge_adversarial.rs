@@ -181,7 +181,7 @@ fn check_stream(filter: FilterKind, events: Vec<Event>) -> Result<(), TestCaseEr
     let p = h.bridge.last().motion.p;
     let cfg = reachable();
     prop_assert!(
-        (0..3).all(|i| p[i] >= cfg.workspace_min[i] - 0.02 && p[i] <= cfg.workspace_max[i] + 0.02),
+        (0..3).all(|i| p[i] >= cfg.workspace.min[i] - 0.02 && p[i] <= cfg.workspace.max[i] + 0.02),
         "{:?}",
         p
     );

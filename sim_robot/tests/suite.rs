@@ -64,7 +64,7 @@ fn every_hand_appears_outside_the_robot_and_six_come_near_the_arm_only() {
         let Some((t0, t1)) = hand.window() else {
             continue;
         };
-        let planner = planner::Planner::new(sc.planner.clone(), sc.task.clone()).unwrap();
+        let planner = planner::Planner::new(sc.cell.planner.clone(), sc.cell.task.clone()).unwrap();
         let cfg = sim_robot::PandaConfig::resting_at(&planner.last().position).unwrap();
         let arm = model.place(&panda::kinematics::Joints::from_row_slice(&cfg.q_initial));
         let start = hand.at(t0).unwrap();
@@ -127,8 +127,8 @@ fn every_hand_leaves_and_the_camera_sees_it_while_present() {
         );
         // Wherever the hand is within 40 cm of the task path, the camera can see it (it may
         // enter from outside the field of view, as a real hand does).
-        let cam = SimCamera::new(sc.camera, sc.seed);
-        let ctrl = sc.task.nominal_control_points().unwrap();
+        let cam = SimCamera::new(sc.sim_camera, sc.seed);
+        let ctrl = sc.cell.task.nominal_control_points().unwrap();
         let basis = Basis::clamped_uniform(ctrl.len()).unwrap();
         let path: Vec<_> = (0..=200)
             .map(|i| basis.eval(&ctrl, i as f64 / 200.0).p)

@@ -5,10 +5,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
-use vision::{
-    DetectorConfig, Frame, Intrinsics, Lighting, RenderConfig, Renderer, TagDetector,
-    family::TAG36H11, render::facing_camera,
-};
+use tag_render::{Lighting, RenderConfig, Renderer, facing_camera};
+use vision::{DetectorConfig, Frame, Intrinsics, TagDetector, family::TAG36H11};
 
 fn frames(cam: Intrinsics) -> (Renderer, Vec<Frame>) {
     let mut r = Renderer::new(cam, RenderConfig::default(), &TAG36H11, 0, 0.08, 5).unwrap();

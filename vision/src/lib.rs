@@ -2,8 +2,9 @@
 //! tag's pose from its four corners with our own planar pose solver → a marker observation in
 //! the camera frame for the perception stage (§4).
 //!
-//! * [`source`]: frame sources behind one trait — rendered synthetic frames ([`render`]), a
-//!   directory of recorded PNG/PGM frames, and a live V4L2 camera (feature `v4l`).
+//! * [`source`]: frame sources behind one trait — a directory of recorded PNG/PGM frames and a
+//!   live V4L2 camera (feature `v4l`); the simulator renders synthetic frames with the
+//!   `tag_render` crate, which the control PC never links.
 //! * [`camera`]: the pinhole model with OpenCV's radial-tangential distortion, intrinsics and
 //!   extrinsics from config.
 //! * [`detect`]: the `apriltag` C library (bundled sources) plus the checks that turn a raw
@@ -26,7 +27,6 @@ mod families_data;
 pub mod frame;
 pub mod pnm;
 pub mod pose;
-pub mod render;
 pub mod source;
 #[cfg(feature = "v4l")]
 pub mod v4l;
@@ -36,5 +36,4 @@ pub use detect::{DetectCounters, DetectorConfig, Rejection, TagDetector, TagObse
 pub use family::FamilyLayout;
 pub use frame::{Frame, FrameError};
 pub use pose::{PlanarPose, PoseError};
-pub use render::{Lighting, RenderConfig, Renderer};
 pub use source::{DirectorySource, FrameSource};

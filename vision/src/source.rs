@@ -1,15 +1,12 @@
-//! Frame sources behind one trait: rendered frames ([`RenderedSource`]), a directory of
-//! recorded frames ([`DirectorySource`]) and, with the `v4l` feature, a live V4L2 camera
-//! (`crate::v4l::V4lSource`).
+//! Frame sources behind one trait: a directory of recorded frames ([`DirectorySource`]) and,
+//! with the `v4l` feature, a live V4L2 camera (`crate::v4l::V4lSource`); the simulator's
+//! rendered frames (`tag_render::RenderedSource`) implement it too.
 
 use std::path::{Path, PathBuf};
-
-use nalgebra::Isometry3;
 
 use crate::{
     frame::{Frame, FrameError},
     pnm,
-    render::{Lighting, Renderer},
 };
 
 /// Something that delivers frames.
@@ -18,50 +15,6 @@ pub trait FrameSource {
     /// (`Ok(false)`). A [`FrameError::Decode`] means this frame is skipped and the next call
     /// goes on; other errors end the source.
     fn next_frame(&mut self, frame: &mut Frame) -> Result<bool, FrameError>;
-}
-
-/// Rendered frames at a fixed rate: frame `k` is exposed at `k / fps` and shows the tag at
-/// the pose `pose_at(t)` returns (tag → camera; `None` for no tag in view).
-pub struct RenderedSource<F> {
-    renderer: Renderer,
-    pose_at: F,
-    fps: f64,
-    next: u64,
-    frames: Option<u64>,
-}
-
-impl<F: FnMut(f64) -> Option<Isometry3<f64>>> RenderedSource<F> {
-    /// A source of `frames` frames (`None`: endless) at `fps`.
-    pub fn new(renderer: Renderer, fps: f64, frames: Option<u64>, pose_at: F) -> Self {
-        Self {
-            renderer,
-            pose_at,
-            fps,
-            next: 0,
-            frames,
-        }
-    }
-
-    /// Exposure time of the next frame (s).
-    pub fn next_time(&self) -> f64 {
-        self.next as f64 / self.fps
-    }
-}
-
-impl<F: FnMut(f64) -> Option<Isometry3<f64>>> FrameSource for RenderedSource<F> {
-    fn next_frame(&mut self, frame: &mut Frame) -> Result<bool, FrameError> {
-        if self.frames.is_some_and(|n| self.next >= n) {
-            return Ok(false);
-        }
-        let t = self.next_time();
-        let pose = (self.pose_at)(t);
-        let light = Lighting::vary(self.renderer.config(), t);
-        self.renderer.render(pose.as_ref(), &light, frame);
-        frame.capture_ns = (t * 1e9).round() as u64;
-        frame.seq = self.next;
-        self.next += 1;
-        Ok(true)
-    }
 }
 
 /// Recorded frames: every `*.png` and `*.pgm` file of a directory, in file-name order.

@@ -2,12 +2,12 @@
 //! corner convention, and rejections that are counted instead of turned into observations.
 
 use nalgebra::{Isometry3, Vector2, Vector3};
+use tag_render::{Lighting, RenderConfig, Renderer, facing_camera};
 use vision::{
-    DetectorConfig, Frame, Intrinsics, Lighting, Rejection, RenderConfig, Renderer, TagDetector,
+    DetectorConfig, Frame, Intrinsics, Rejection, TagDetector,
     detect::APRILTAG_PIXEL_OFFSET,
     family::{TAG25H9, TAG36H11},
     pose::{reproject, square_model},
-    render::facing_camera,
 };
 
 /// A deterministic sequence in [0, 1) (splitmix64).

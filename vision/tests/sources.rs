@@ -4,13 +4,10 @@
 use std::path::PathBuf;
 
 use nalgebra::Vector3;
+use tag_render::{Lighting, RenderConfig, RenderedSource, Renderer, facing_camera};
 use vision::{
-    DetectorConfig, DirectorySource, Frame, FrameError, FrameSource, Intrinsics, Lighting,
-    RenderConfig, Renderer, TagDetector,
-    family::TAG36H11,
-    pnm,
-    render::facing_camera,
-    source::{RenderedSource, write_png},
+    DetectorConfig, DirectorySource, Frame, FrameError, FrameSource, Intrinsics, TagDetector,
+    family::TAG36H11, pnm, source::write_png,
 };
 
 fn scratch(name: &str) -> PathBuf {

@@ -10,9 +10,10 @@ use crate::ops::camera;
 /// Camera-path tools.
 #[derive(Debug, clap::Subcommand)]
 pub enum CameraCmd {
-    /// Render the frames the scenario's camera sees (rendered camera, `[vision]` settings) into
-    /// a new directory: PNG frames, timestamps.csv, and truth.csv (the marker's true
-    /// camera-frame position).
+    /// Render the frames the scenario's camera sees (its cell's `[camera]`, its `[sim_camera]`
+    /// images) into a new directory: PNG frames, timestamps.csv, and truth.csv (the marker's
+    /// true camera-frame position).
+    #[cfg(feature = "sim")]
     Render {
         /// Scenario file (the built-in hand-above-EE scenario without it).
         #[arg(long)]
@@ -31,10 +32,15 @@ pub enum CameraCmd {
     Detect {
         /// Directory of PNG/PGM frames.
         dir: PathBuf,
-        /// Perception process config whose [camera] table holds the calibration and marker.
+        /// Perception process config (its [camera] table: the recorded frames' rate).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Scenario whose [vision] table gives the defaults.
+        /// Cell file whose [camera] table holds the calibration and the marker (the built-in
+        /// bench cell without it).
+        #[arg(long, conflicts_with = "scenario")]
+        cell: Option<PathBuf>,
+        /// Or a scenario: its cell's [camera].
+        #[cfg(feature = "sim")]
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// Print the summary as JSON on standard output instead of the CSV rows.
@@ -46,31 +52,40 @@ pub enum CameraCmd {
 /// Run the tool.
 pub fn run(what: CameraCmd) -> Result<()> {
     match what {
+        #[cfg(feature = "sim")]
         CameraCmd::Render {
             scenario,
             seconds,
             out,
         } => {
-            let (sc, dir) = nodes::load_scenario(scenario.as_deref())?;
+            let (sc, dir) = sim_robot::scenario::load_scenario(scenario.as_deref())?;
             let n = camera::render(&sc, &dir, &out, seconds)?;
             tracing::info!(frames = n, "frames written to {}", out.display());
         }
         CameraCmd::Detect {
             dir,
             config,
+            cell,
+            #[cfg(feature = "sim")]
             scenario,
             json,
         } => {
-            let (sc, _) = nodes::load_scenario(scenario.as_deref())?;
+            #[cfg(feature = "sim")]
+            let cell = match scenario {
+                Some(s) => sim_robot::scenario::load_scenario(Some(&s))?.0.cell,
+                None => nodes::CellConfig::load(cell.as_deref())?,
+            };
+            #[cfg(not(feature = "sim"))]
+            let cell = nodes::CellConfig::load(cell.as_deref())?;
             let cfg: nodes::perception::PerceptionNodeConfig =
                 nodes::load_config(config.as_deref())?;
             if json {
-                let r = camera::detect(&dir, &cfg.camera, &sc.vision, &mut std::io::sink())?;
+                let r = camera::detect(&dir, &cfg.camera, &cell.camera, &mut std::io::sink())?;
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
                 let stdout = std::io::stdout();
                 let mut rows = std::io::BufWriter::new(stdout.lock());
-                let r = camera::detect(&dir, &cfg.camera, &sc.vision, &mut rows)?;
+                let r = camera::detect(&dir, &cfg.camera, &cell.camera, &mut rows)?;
                 rows.flush()?;
                 eprintln!("{}", serde_json::to_string_pretty(&r)?);
             }

@@ -49,7 +49,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let mut scenarios = super::split(Scenario::load_suite(&a.suite)?, a.split.as_deref())?;
     for (path, sc) in scenarios.iter_mut() {
-        crate::harness::tune::apply(&mut sc.planner, &a.sets)
+        crate::harness::tune::apply(&mut sc.cell.planner, &a.sets)
             .with_context(|| path.display().to_string())?;
     }
     anyhow::ensure!(

@@ -2,6 +2,8 @@
 //! the command line into these and dispatches.
 
 pub mod camera;
+pub mod cell;
+#[cfg(feature = "sim")]
 pub mod eval;
 pub mod node;
 pub mod params;
@@ -9,7 +11,9 @@ pub mod plan;
 pub mod profile;
 pub mod record;
 pub mod replay;
+#[cfg(feature = "sim")]
 pub mod sim;
+#[cfg(feature = "sim")]
 pub mod tune;
 pub mod up;
 

@@ -1,23 +1,31 @@
-//! `hrc node <name>`: one process of the pipeline (the `nodes` crate).
+//! `hrc node <name>`: one process of the pipeline (the `nodes` crate; the simulator's from
+//! `sim_robot` when `hrc` is built with it).
 
 use anyhow::Result;
 use nodes::Common;
 use nodes::backends::BackendKind;
+use nodes::camera_input::Input;
+
+use crate::ops::role::Role;
 
 /// The pipeline's processes, each started as `hrc node <name>` (by `hrc up`, a shell script or
 /// a systemd unit).
 #[derive(Debug, clap::Subcommand)]
 pub enum NodeKind {
     /// The simulated cell: operator, camera, and the simulated Panda answering the bridge.
+    #[cfg(feature = "sim")]
     #[command(name = "sim_robot")]
     SimRobot {
         #[command(flatten)]
-        common: Common,
+        args: sim_robot::processes::SimArgs,
     },
-    /// Marker observations to obstacle estimates.
+    /// Marker observations (or camera frames) to obstacle estimates.
     Perception {
         #[command(flatten)]
         common: Common,
+        /// Where observations come from, replacing the config file's `input`.
+        #[arg(long, value_enum)]
+        input: Option<Input>,
     },
     /// Obstacle estimates and robot state to setpoints.
     Planner {
@@ -35,11 +43,11 @@ pub enum NodeKind {
     },
     /// A fake Panda on the robot's network protocol, the simulated arm behind it, for trying
     /// `robot_bridge --backend franka` without a robot (built with `--features franka`).
-    #[cfg(feature = "franka")]
+    #[cfg(all(feature = "sim", feature = "franka"))]
     #[command(name = "fake_panda")]
     FakePanda {
         #[command(flatten)]
-        common: Common,
+        args: sim_robot::processes::SimArgs,
         /// Address of its command port (the robot's is port 1337).
         #[arg(long, default_value = "127.0.0.1:1337")]
         listen: std::net::SocketAddr,
@@ -50,30 +58,46 @@ pub enum NodeKind {
     },
 }
 
+impl NodeKind {
+    /// Its role and prefix.
+    fn role(&self) -> (Role, &str) {
+        match self {
+            #[cfg(feature = "sim")]
+            NodeKind::SimRobot { args } => (Role::SimRobot, &args.prefix),
+            NodeKind::Perception { common, .. } => (Role::Perception, &common.prefix),
+            NodeKind::Planner { common } => (Role::Planner, &common.prefix),
+            NodeKind::RobotBridge { common, .. } => (Role::RobotBridge, &common.prefix),
+            #[cfg(all(feature = "sim", feature = "franka"))]
+            NodeKind::FakePanda { args, .. } => (Role::FakePanda, &args.prefix),
+        }
+    }
+}
+
 /// Run the process until it ends or a termination signal arrives.
 pub fn run(which: NodeKind) -> Result<()> {
     // One live process per role and prefix (`nodes::ownership`), held until this one ends.
-    let (role, common) = match &which {
-        NodeKind::SimRobot { common } => ("sim_robot", common),
-        NodeKind::Perception { common } => ("perception", common),
-        NodeKind::Planner { common } => ("planner", common),
-        NodeKind::RobotBridge { common, .. } => ("robot_bridge", common),
-        #[cfg(feature = "franka")]
-        NodeKind::FakePanda { common, .. } => ("fake_panda", common),
-    };
-    let _role = nodes::ownership::claim(&common.prefix, role)?;
+    let (role, prefix) = which.role();
+    let _role = nodes::ownership::claim(prefix, role.name())?;
     nodes::common::follow_supervisor()?;
-    crate::logfwd::start(role, &common.prefix);
+    crate::logfwd::start(role.name(), prefix);
     match which {
-        NodeKind::SimRobot { common } => nodes::sim_cell::run(&common),
-        NodeKind::Perception { common } => nodes::perception::run(&common),
+        #[cfg(feature = "sim")]
+        NodeKind::SimRobot { args } => sim_robot::processes::cell::run(&args),
+        NodeKind::Perception { common, input } => nodes::perception::run(&common, input),
         NodeKind::Planner { common } => nodes::planner::run(&common),
-        NodeKind::RobotBridge { common, backend } => nodes::robot_bridge::run(&common, backend),
-        #[cfg(feature = "franka")]
+        NodeKind::RobotBridge { common, backend } => {
+            #[cfg(feature = "sim")]
+            let internal: Option<&nodes::robot_bridge::InternalSim> =
+                Some(&sim_robot::processes::internal_sim);
+            #[cfg(not(feature = "sim"))]
+            let internal = None;
+            nodes::robot_bridge::run(&common, backend, internal)
+        }
+        #[cfg(all(feature = "sim", feature = "franka"))]
         NodeKind::FakePanda {
-            common,
+            args,
             listen,
             fci_version,
-        } => nodes::fake_panda::run(&common, listen, fci_version),
+        } => sim_robot::processes::fake_panda::run(&args, listen, fci_version),
     }
 }

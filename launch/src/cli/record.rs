@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use sim_robot::scenario::Scenario;
 
 use crate::ops::record::{self, RecordOptions};
 
@@ -16,7 +15,11 @@ pub struct Args {
     /// Output file; runs/<timestamp>/run.mcap when absent.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Scenario whose task draws the nominal path in the 3D scene.
+    /// Cell file whose task, robot and camera the 3D scene draws (none: no path in the scene).
+    #[arg(long, conflicts_with = "scenario")]
+    pub cell: Option<PathBuf>,
+    /// Or a scenario file: its cell.
+    #[cfg(feature = "sim")]
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Period of the 3D scene updates (s, or with a unit: 50ms).
@@ -33,7 +36,7 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub attach: Vec<PathBuf>,
     /// Record camera frames (when the camera path publishes them) at most this many a second,
-    /// as PNG with the camera's calibration (the scenario's intrinsics); 0: none.
+    /// as PNG with the camera's calibration (the cell's intrinsics); 0: none.
     #[arg(long, default_value_t = 0.0)]
     pub camera_fps: f64,
     /// Make an interrupted recording (`run.mcap.part`) readable: every finished chunk into a
@@ -83,14 +86,19 @@ pub fn run(a: Args) -> Result<()> {
         Some(o) => o,
         None => record::default_out(&std::env::current_dir()?),
     };
-    let scenario = a
-        .scenario
-        .map(|p| Scenario::load(&p).map_err(anyhow::Error::msg))
+    #[allow(unused_mut)]
+    let mut cell = a
+        .cell
+        .map(|p| nodes::CellConfig::load(Some(&p)))
         .transpose()?;
+    #[cfg(feature = "sim")]
+    if let Some(p) = &a.scenario {
+        cell = Some(sim_robot::scenario::load_scenario(Some(p))?.0.cell);
+    }
     record::run(&RecordOptions {
         prefix: a.prefix,
         out,
-        scenario,
+        cell,
         scene_period_s: a.scene_period,
         duration_s: a.duration,
         live: a.live,

@@ -43,7 +43,7 @@ pub struct Args {
     /// Switch the ISO/TS 15066 monitor in the bridge on.
     #[arg(long)]
     pub ssm: bool,
-    /// Where camera observations come from, replacing the scenario's `camera.source`:
+    /// Where camera observations come from, replacing the scenario's `sim_camera.source`:
     /// `markers` (noise model) or `rendered` (rendered frames through the AprilTag detector).
     #[arg(long, value_enum)]
     pub camera: Option<CameraArg>,
@@ -77,11 +77,11 @@ struct SimJson<'a> {
 
 /// Run the scenario and print its metrics.
 pub fn run(a: Args) -> Result<()> {
-    let (mut sc, dir) = nodes::load_scenario(a.scenario.as_deref())?;
+    let (mut sc, dir) = sim_robot::scenario::load_scenario(a.scenario.as_deref())?;
     if let Some(c) = a.camera {
-        sc.camera.source = c.into();
+        sc.sim_camera.source = c.into();
     }
-    crate::harness::tune::apply(&mut sc.planner, &a.sets)?;
+    crate::harness::tune::apply(&mut sc.cell.planner, &a.sets)?;
     let opts = sim::SimOptions {
         controller: a.controller,
         xi: a.xi,
@@ -153,11 +153,11 @@ fn record(
         mcap: Some(McapSink::create(file, &channels())?),
         live: None,
     };
-    let scene = crate::ops::scene::SceneModel::new(sc, scene_period_s)?;
+    let scene = crate::ops::scene::SceneModel::new(&sc.cell, scene_period_s)?;
     // Scenario time 0 is now on the wall clock.
     let offset = wall_offset_now() + msgs::clock::now_ns() as i128 - sim::virtual_ns(0.0) as i128;
     let mut enc = RunEncoder::new(sinks, Some(scene), scene_period_s, offset);
-    let run = sim::run_recorded(sc, dir, opts, Some(&mut enc))?;
+    let run = sim::run_recorded(sc, dir, opts, &mut enc)?;
     let mut meta = std::collections::BTreeMap::new();
     meta.insert("scenario".to_string(), sc.name.clone());
     meta.insert("controller".to_string(), a.controller.name().to_string());

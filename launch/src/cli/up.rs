@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use crate::ops::up::{self, LaunchFile, UpOptions};
+use crate::ops::launch_file::{DEFAULT_LAUNCH, LaunchFile};
+use crate::ops::up::{self, UpOptions};
 
 /// `hrc up` arguments.
 #[derive(Debug, clap::Args)]
@@ -40,7 +41,7 @@ pub fn run(a: Args) -> Result<()> {
             p.parent().map(PathBuf::from).unwrap_or_default(),
         ),
         None => (
-            LaunchFile::parse(up::DEFAULT_LAUNCH, "built-in launch file")?,
+            LaunchFile::parse(DEFAULT_LAUNCH, "built-in launch file")?,
             PathBuf::from("."),
         ),
     };
@@ -81,10 +82,10 @@ pub fn run(a: Args) -> Result<()> {
     let mut passed = true;
     match summary {
         Some(summary) => {
-            passed = summary.passed;
+            passed = summary.passed.unwrap_or(true);
             println!("{}", serde_json::to_string_pretty(&summary)?);
             tracing::info!(
-                passed = summary.passed,
+                passed = ?summary.passed,
                 gaps = summary.sequence_gaps,
                 "run summary written to {}",
                 out_dir.join("summary.json").display()

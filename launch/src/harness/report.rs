@@ -472,7 +472,7 @@ mod tests {
 
     #[test]
     fn a_run_gives_six_plots_with_ticks_grids_and_legends() {
-        let (sc, dir) = nodes::load_scenario(None).unwrap();
+        let (sc, dir) = sim_robot::scenario::load_scenario(None).unwrap();
         let run =
             super::super::sim::run(&sc, &dir, &super::super::sim::SimOptions::default()).unwrap();
         let plots = plots(&run).unwrap();

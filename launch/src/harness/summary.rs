@@ -4,6 +4,7 @@
 use anyhow::Result;
 use nalgebra::Vector3;
 use nodes::stages::controllers::Output;
+use sim_robot::judge::{Finish, SETTLE_S};
 use sim_robot::scenario::Scenario;
 
 use super::metrics::RunMetrics;
@@ -17,13 +18,13 @@ pub fn from_recording(
     sc: &Scenario,
     hand_left: f64,
 ) -> Result<(RunMetrics, bool)> {
-    let planner = planner::Planner::new(sc.planner.clone(), sc.task.clone())?;
-    let (mut m, _) = super::sim::metrics_for(&planner, sc);
+    let planner = nodes::planner::planner_for(&sc.cell, None)?;
+    let (mut m, _) = super::sim::metrics_for(&planner, &sc.cell);
     let mut sps: Vec<&SetpointRec> = rec.setpoints.iter().map(|a| &a.rec).collect();
     sps.sort_by_key(|s| s.header.stamps_ns.planner_out);
     let mut next = 0;
     let mut last: Option<&SetpointRec> = None;
-    let mut done_at = None;
+    let mut finish = Finish::new(SETTLE_S);
     let mut t_end = 0.0;
     for tr in rec.truth.iter().map(|a| &a.rec) {
         let mono = tr.header.stamps_ns.capture;
@@ -42,12 +43,8 @@ pub fn from_recording(
             next += 1;
         }
         let ee = Vector3::from(tr.ee);
-        if let Some(s) = last
-            && s.done
-            && done_at.is_none()
-            && (ee - Vector3::from(s.position)).norm() < 5e-3
-        {
-            done_at = Some(tr.scenario_time_s);
+        if let Some(s) = last {
+            finish.observe(tr.scenario_time_s, s.done, &Vector3::from(s.position), &ee);
         }
         m.tick(
             tr.scenario_time_s,
@@ -60,7 +57,7 @@ pub fn from_recording(
     for _ in 0..rec.states.last().map_or(0, |s| s.rec.robot_errors) {
         m.limit_violation();
     }
-    let metrics = m.finish(done_at, t_end);
-    let passed = super::sim::passed(sc, hand_left, &metrics, done_at);
+    let metrics = m.finish(finish.done_at(), t_end);
+    let passed = super::sim::passed(sc, hand_left, &metrics, finish.done_at());
     Ok((metrics, passed))
 }

@@ -246,9 +246,9 @@ pub fn sweep(
         let mut s2 = suite.to_vec();
         for (_, sc) in s2.iter_mut() {
             for (k, v) in p {
-                set(&mut sc.planner, k, *v).with_context(|| describe(p))?;
+                set(&mut sc.cell.planner, k, *v).with_context(|| describe(p))?;
             }
-            sc.planner.validate().with_context(|| describe(p))?;
+            sc.cell.planner.validate().with_context(|| describe(p))?;
         }
         suites.push(s2);
     }

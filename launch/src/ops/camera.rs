@@ -6,19 +6,23 @@
 //! * `detect` runs the detector and pose solver over a directory of frames and prints one CSV
 //!   row per frame; with a `truth.csv` beside the frames it reports the position error.
 
+#[cfg(feature = "sim")]
 use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use sim_robot::imaging::RenderedScene;
-use sim_robot::scenario::Scenario;
+#[cfg(feature = "sim")]
+use sim_robot::{imaging::RenderedScene, scenario::Scenario};
+#[cfg(feature = "sim")]
 use vision::source::write_png;
 use vision::{DirectorySource, FrameSource};
 
 use nodes::camera_input::CameraInputConfig;
+use nodes::cell::CameraCalibration;
 
 /// Render `seconds` of the scenario's camera (from t = 0) into `out`, which must not exist;
 /// the directory appears complete or not at all. Returns the number of frames.
+#[cfg(feature = "sim")]
 pub fn render(sc: &Scenario, base_dir: &Path, out: &Path, seconds: f64) -> Result<usize> {
     anyhow::ensure!(
         seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0,
@@ -26,19 +30,19 @@ pub fn render(sc: &Scenario, base_dir: &Path, out: &Path, seconds: f64) -> Resul
     );
     anyhow::ensure!(!out.exists(), "{} exists already", out.display());
     let hand = sc.hand_trajectory(base_dir).map_err(anyhow::Error::msg)?;
-    let mut scene = RenderedScene::new(&sc.vision, sc.seed).map_err(anyhow::Error::msg)?;
-    let iso = sc.camera.extrinsics.isometry();
+    let mut scene = RenderedScene::new(&sc.vision(), sc.seed).map_err(anyhow::Error::msg)?;
+    let iso = sc.sim_camera.extrinsics.isometry();
     let part = out.with_extension("part");
     let _ = std::fs::remove_dir_all(&part);
     std::fs::create_dir_all(&part).with_context(|| format!("creating {}", part.display()))?;
-    let n = (seconds * sc.camera.fps).floor() as usize;
+    let n = (seconds * sc.sim_camera.fps).floor() as usize;
     let (mut stamps, mut truth) = (
         String::from("file,capture_ns\n"),
         String::from("file,x,y,z\n"),
     );
     let result = (|| -> Result<()> {
         for k in 0..n {
-            let t = k as f64 / sc.camera.fps;
+            let t = k as f64 / sc.sim_camera.fps;
             let p_cam = hand
                 .at(t)
                 .map(|p| iso.inverse_transform_point(&p.into()).coords)
@@ -102,14 +106,15 @@ fn read_truth(dir: &Path) -> Result<std::collections::HashMap<String, [f64; 3]>>
     Ok(m)
 }
 
-/// Detect the marker in every frame of `dir`; one CSV row per frame goes to `rows`.
+/// Detect the marker of the cell's `camera` in every frame of `dir` (recorded as `cam` says);
+/// one CSV row per frame goes to `rows`.
 pub fn detect(
     dir: &Path,
     cam: &CameraInputConfig,
-    vision_defaults: &sim_robot::imaging::VisionConfig,
+    camera: &CameraCalibration,
     rows: &mut impl std::io::Write,
 ) -> Result<DetectReport> {
-    let mut det = cam.detector(vision_defaults)?;
+    let mut det = camera.detector()?;
     let mut src = DirectorySource::open(dir, cam.fps.unwrap_or(30.0))?;
     let truth = read_truth(dir)?;
     writeln!(rows, "file,capture_ns,result,x,y,z,rms_px,decision_margin")?;

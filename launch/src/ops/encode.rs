@@ -503,7 +503,7 @@ mod tests {
 
     #[test]
     fn camera_frames_are_rate_limited_png_with_their_calibration() {
-        let k = sim_robot::imaging::VisionConfig::default().intrinsics;
+        let k = vision::Intrinsics::default();
         let mut enc =
             RunEncoder::new(Sinks::default(), None, 0.05, 0).with_camera(CameraFrames::new(2.0, k));
         assert!(enc.wants_frame(1_000));

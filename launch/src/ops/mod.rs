@@ -8,14 +8,17 @@
 pub mod camera;
 pub mod cpu;
 pub mod encode;
+pub mod launch_file;
 pub mod profile;
 pub mod record;
 pub mod recording;
 pub mod records;
 pub mod recover;
 pub mod replay;
+pub mod role;
 pub mod scene;
 pub mod serve;
 pub mod sink;
+pub mod supervisor;
 pub mod up;
 pub mod ws_front;

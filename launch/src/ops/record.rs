@@ -4,7 +4,7 @@
 //! are [`crate::ops::encode`]'s; the file and the server [`crate::ops::sink`]'s.
 //!
 //! Counts, gaps and restarts per topic go into the file's `hrc.recording` metadata; the files
-//! given (the scenario, the launch file, the processes' configs) are attached to it.
+//! given (the cell, the scenario, the launch file, the processes' configs) are attached to it.
 
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
@@ -30,8 +30,8 @@ pub struct RecordOptions {
     pub prefix: String,
     /// Output file.
     pub out: PathBuf,
-    /// Scenario for the scene's nominal path (none: no path in the scene).
-    pub scenario: Option<sim_robot::scenario::Scenario>,
+    /// The cell, for the scene's nominal path, robot and camera (none: no path in the scene).
+    pub cell: Option<nodes::CellConfig>,
     /// Period of the scene updates (s).
     pub scene_period_s: f64,
     /// Stop after this long (s); until SIGINT/SIGTERM without it.
@@ -41,7 +41,7 @@ pub struct RecordOptions {
     /// Files to attach to the recording.
     pub attach: Vec<PathBuf>,
     /// Record camera frames (`camera/frames`, when the camera path is on) at most this often
-    /// (per second; 0: none), as PNG with the camera's calibration (the scenario's intrinsics).
+    /// (per second; 0: none), as PNG with the camera's calibration (the cell's intrinsics).
     pub camera_fps: f64,
 }
 
@@ -172,17 +172,17 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
             .and_then(|a| serve_live(a, &chans, &format!("hrc {}", opts.prefix))),
     };
     let scene = opts
-        .scenario
+        .cell
         .as_ref()
-        .map(|sc| SceneModel::new(sc, opts.scene_period_s))
+        .map(|c| SceneModel::new(c, opts.scene_period_s))
         .transpose()?;
     let created = wall_offset_now();
     let mut enc = RunEncoder::new(sinks, scene, opts.scene_period_s, created);
     if opts.camera_fps > 0.0 {
-        let intrinsics = opts.scenario.as_ref().map_or_else(
-            || sim_robot::imaging::VisionConfig::default().intrinsics,
-            |sc| sc.vision.intrinsics,
-        );
+        let intrinsics = opts
+            .cell
+            .as_ref()
+            .map_or_else(vision::Intrinsics::default, |c| c.camera.intrinsics);
         enc = enc.with_camera(CameraFrames::new(opts.camera_fps, intrinsics));
     }
     let start = now_ns();

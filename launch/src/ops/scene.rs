@@ -131,11 +131,11 @@ pub fn ellipsoid(cov: &Matrix3<f64>, k: f64) -> (UnitQuaternion<f64>, Vector3<f6
 }
 
 impl SceneModel {
-    /// From a scenario's task and planner settings, drawn every `scene_period_s`: what comes
-    /// and goes lives [`LIFETIME_PERIODS`] periods.
-    pub fn new(sc: &sim_robot::scenario::Scenario, scene_period_s: f64) -> Result<Self> {
+    /// From a cell's task, robot and camera, drawn every `scene_period_s`: what comes and goes
+    /// lives [`LIFETIME_PERIODS`] periods.
+    pub fn new(cell: &nodes::CellConfig, scene_period_s: f64) -> Result<Self> {
         let lifetime_s = LIFETIME_PERIODS * scene_period_s;
-        let p = planner::Planner::new(sc.planner.clone(), sc.task.clone())?;
+        let p = nodes::planner::planner_for(cell, None)?;
         let basis = p.basis().clone();
         let nominal = p.nominal_control_points().to_vec();
         let nominal_path = (0..=200)
@@ -145,8 +145,8 @@ impl SceneModel {
             basis,
             nominal,
             nominal_path,
-            arm: sc.robot.arm(),
-            camera: sc.perception.extrinsics.isometry(),
+            arm: cell.robot.arm(),
+            camera: cell.perception.extrinsics.isometry(),
             lifetime_ns: (lifetime_s.max(0.0) * 1e9) as u64,
         })
     }
@@ -380,8 +380,8 @@ mod tests {
 
     #[test]
     fn the_arm_is_drawn_as_its_capsules() {
-        let (sc, _) = nodes::load_scenario(None).unwrap();
-        let model = SceneModel::new(&sc, 0.05).unwrap();
+        let cell = nodes::CellConfig::load(None).unwrap();
+        let model = SceneModel::new(&cell, 0.05).unwrap();
         let none = model.scene(1, None, None, None, None);
         assert!(none.entities.iter().all(|e| e.id != "arm"));
         let q = panda::Q_HOME;
@@ -422,8 +422,8 @@ mod tests {
 
     #[test]
     fn the_frame_tree_chains_the_links_to_the_flange_and_places_the_hand() {
-        let (sc, _) = nodes::load_scenario(None).unwrap();
-        let model = SceneModel::new(&sc, 0.05).unwrap();
+        let cell = nodes::CellConfig::load(None).unwrap();
+        let model = SceneModel::new(&cell, 0.05).unwrap();
         let q = [0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7];
         let mut est = msgs::ObstacleEstimate {
             status: track_status::VALID,
@@ -457,7 +457,7 @@ mod tests {
         assert!(chain.rotation.angle_to(&flange.rotation) < 1e-9);
         // The camera where perception believes it is.
         let cam = iso(&f.transforms[0]);
-        let want = sc.perception.extrinsics.isometry();
+        let want = cell.perception.extrinsics.isometry();
         assert!((cam.translation.vector - want.translation.vector).norm() < 1e-12);
         // No joints, no hand: the camera alone.
         est.status = track_status::LOST;
@@ -466,8 +466,8 @@ mod tests {
 
     #[test]
     fn a_hand_that_left_is_deleted_and_what_passes_has_a_lifetime() {
-        let (sc, _) = nodes::load_scenario(None).unwrap();
-        let model = SceneModel::new(&sc, 0.05).unwrap();
+        let cell = nodes::CellConfig::load(None).unwrap();
+        let model = SceneModel::new(&cell, 0.05).unwrap();
         let est = msgs::ObstacleEstimate {
             status: track_status::VALID,
             mean: [0.4, 0.1, 0.3],

@@ -7,8 +7,8 @@
 //!
 //! The scenario clock starts with the first command that carries a planner setpoint (the whole
 //! pipeline is up), so the hand arrives when the robot is moving, as in `hrc sim`. The process
-//! ends by itself (exit 0) once every pass is done, the robot settled on the goal and the hand
-//! has left, or at the scenario's `max_duration_s`.
+//! ends by itself (exit 0) once the run is finished (`crate::judge`: every pass done, the robot
+//! settled on the goal, the hand gone), or at the scenario's `max_duration_s`.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -20,14 +20,14 @@ use msgs::clock::{now_ns, ns_to_s};
 use msgs::ipc::{Ipc, Svc};
 use msgs::{GroundTruth, Header, MarkerObservation, RobotState, Stage, command_flags, topics};
 use nalgebra::Vector3;
-use planner::Planner;
 use robot_bridge::{Backend, Measured};
 use serde::Deserialize;
-use sim_robot::camera::{CameraSource, SimCamera};
-use sim_robot::{PandaConfig, SimBackend};
 
-use crate::common::Common;
-use crate::sim_frames;
+use super::{SimArgs, frames as sim_frames};
+use crate::camera::{CameraSource, SimCamera};
+use crate::judge::{Finish, SETTLE_S};
+use crate::scenario::load_scenario;
+use crate::{PandaConfig, SimBackend};
 
 /// No command for this long: the bridge may be gone (its 1 kHz stream has stopped), so the
 /// state is published without one (ns).
@@ -49,7 +49,7 @@ impl Default for SimCellConfig {
     fn default() -> Self {
         Self {
             seed: None,
-            settle_s: 0.5,
+            settle_s: SETTLE_S,
             rt: Default::default(),
         }
     }
@@ -116,15 +116,20 @@ fn state_msg(m: &Measured, errors: u64, error: bool) -> RobotState {
 }
 
 /// Run the simulated cell until it finishes or a termination signal arrives.
-pub fn run(common: &Common) -> Result<()> {
-    let cfg: SimCellConfig = common.config()?;
-    crate::common::apply_rt(&cfg.rt)?;
-    let (sc, dir) = common.scenario()?;
+pub fn run(common: &SimArgs) -> Result<()> {
+    let cfg: SimCellConfig = nodes::load_config(common.config.as_deref())?;
+    anyhow::ensure!(
+        cfg.settle_s.is_finite() && (0.0..=60.0).contains(&cfg.settle_s),
+        "settle_s must be in [0, 60] s, got {}",
+        cfg.settle_s
+    );
+    nodes::common::apply_rt(&cfg.rt)?;
+    let (sc, dir) = load_scenario(common.scenario.as_deref())?;
     let hand = sc.hand_trajectory(&dir).map_err(anyhow::Error::msg)?;
     let seed = cfg.seed.unwrap_or(sc.seed);
-    let rendered = sc.camera.source == CameraSource::Rendered;
+    let rendered = sc.sim_camera.source == CameraSource::Rendered;
     // The marker camera runs in the loop; the rendered one in its own thread.
-    let mut camera = SimCamera::new(sc.camera, seed);
+    let mut camera = SimCamera::new(sc.sim_camera, seed);
     let clock = Arc::new(sim_frames::Clock::default());
     let frames = if rendered {
         Some(sim_frames::spawn(
@@ -137,10 +142,7 @@ pub fn run(common: &Common) -> Result<()> {
     } else {
         None
     };
-    let first = Planner::new(sc.planner.clone(), sc.task.clone())?
-        .last()
-        .position;
-    let mut robot = SimBackend::new(PandaConfig::resting_at(&first)?);
+    let mut robot = SimBackend::new(PandaConfig::at_task_start(&sc.cell.task)?);
     let ipc = Ipc::new("sim_robot", &common.prefix)?;
     let commands = ipc.subscriber(topics::COMMAND, 64, true)?;
     let setpoints = ipc.subscriber(topics::SETPOINT, 1, false)?;
@@ -163,7 +165,7 @@ pub fn run(common: &Common) -> Result<()> {
     let mut t0: Option<u64> = None;
     let mut last_command = 0u64;
     let mut last_cycle: Option<u64> = None;
-    let mut done_at: Option<f64> = None;
+    let mut finish = Finish::new(cfg.settle_s);
     let mut goal = None::<Vector3<f64>>;
     let mut done = false;
     let hand_end = hand.window().map_or(0.0, |w| w.1);
@@ -242,10 +244,10 @@ pub fn run(common: &Common) -> Result<()> {
             goal = Some(Vector3::from(sp.position));
         }
         let ee = meas.pose.translation.vector;
-        if done && done_at.is_none() && goal.is_some_and(|g| (ee - g).norm() < 5e-3) {
-            done_at = Some(t);
+        if let Some(g) = &goal {
+            finish.observe(t, done, g, &ee);
         }
-        let finished = done_at.is_some_and(|d| t - d > cfg.settle_s) && t > hand_end;
+        let finished = finish.finished(t, hand_end);
         if any || finished {
             truth.send(truth_msg(
                 now,
@@ -273,7 +275,7 @@ pub fn run(common: &Common) -> Result<()> {
         }
         Ok(true)
     };
-    let r = crate::common::drive(&waitset, &on_command, step);
+    let r = nodes::common::drive(&waitset, &on_command, step);
     clock.stop.store(true, Ordering::Relaxed);
     if let Some(th) = frames {
         match th.join() {

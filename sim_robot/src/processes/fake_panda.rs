@@ -1,5 +1,5 @@
 //! `hrc node fake_panda`: the fake Panda on the robot's network protocol
-//! ([`sim_robot::fci`]), resting at the scenario's first setpoint, so that
+//! ([`crate::fci`]), resting where the scenario's task starts, so that
 //! `hrc node robot_bridge --backend franka` can be tried without an arm. Serves until a
 //! termination signal arrives; logs connections, reflexes and recoveries as they happen.
 
@@ -8,16 +8,16 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use msgs::ipc::Ipc;
-use sim_robot::PandaConfig;
-use sim_robot::fci::{FakePanda, FakePandaConfig};
 
-use crate::common::Common;
+use super::SimArgs;
+use crate::PandaConfig;
+use crate::fci::{FakePanda, FakePandaConfig};
+use crate::scenario::load_scenario;
 
 /// Serve on `listen`, announcing protocol `version`.
-pub fn run(common: &Common, listen: SocketAddr, version: u16) -> Result<()> {
-    let (sc, _) = common.scenario()?;
-    let first = crate::planner::planner_for(&sc, None)?.last().position;
-    let mut cfg = FakePandaConfig::new(listen, PandaConfig::resting_at(&first)?);
+pub fn run(common: &SimArgs, listen: SocketAddr, version: u16) -> Result<()> {
+    let (sc, _) = load_scenario(common.scenario.as_deref())?;
+    let mut cfg = FakePandaConfig::new(listen, PandaConfig::at_task_start(&sc.cell.task)?);
     cfg.version = version;
     let fake = FakePanda::start(cfg).with_context(|| format!("listening on {listen}"))?;
     tracing::info!(

@@ -13,10 +13,10 @@
 use nalgebra::{Isometry3, Matrix3, Point3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::{camera::Intrinsics, family::FamilyLayout, frame::Frame};
+use vision::{FrameError, FrameSource, Intrinsics, family::FamilyLayout, frame::Frame};
 
 /// Rendering parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderConfig {
     /// Rays per pixel along each axis.
@@ -366,4 +366,48 @@ pub fn facing_camera(p: &Vector3<f64>, tilt: f64, tilt_axis: f64, roll: f64) -> 
     let local = UnitQuaternion::from_axis_angle(&axis, tilt)
         * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
     Isometry3::from_parts((*p).into(), base * local)
+}
+
+/// Rendered frames at a fixed rate: frame `k` is exposed at `k / fps` and shows the tag at
+/// the pose `pose_at(t)` returns (tag → camera; `None` for no tag in view).
+pub struct RenderedSource<F> {
+    renderer: Renderer,
+    pose_at: F,
+    fps: f64,
+    next: u64,
+    frames: Option<u64>,
+}
+
+impl<F: FnMut(f64) -> Option<Isometry3<f64>>> RenderedSource<F> {
+    /// A source of `frames` frames (`None`: endless) at `fps`.
+    pub fn new(renderer: Renderer, fps: f64, frames: Option<u64>, pose_at: F) -> Self {
+        Self {
+            renderer,
+            pose_at,
+            fps,
+            next: 0,
+            frames,
+        }
+    }
+
+    /// Exposure time of the next frame (s).
+    pub fn next_time(&self) -> f64 {
+        self.next as f64 / self.fps
+    }
+}
+
+impl<F: FnMut(f64) -> Option<Isometry3<f64>>> FrameSource for RenderedSource<F> {
+    fn next_frame(&mut self, frame: &mut Frame) -> Result<bool, FrameError> {
+        if self.frames.is_some_and(|n| self.next >= n) {
+            return Ok(false);
+        }
+        let t = self.next_time();
+        let pose = (self.pose_at)(t);
+        let light = Lighting::vary(self.renderer.config(), t);
+        self.renderer.render(pose.as_ref(), &light, frame);
+        frame.capture_ns = (t * 1e9).round() as u64;
+        frame.seq = self.next;
+        self.next += 1;
+        Ok(true)
+    }
 }

@@ -2,7 +2,7 @@
 //! against the fake Panda (`sim_robot::fci`) on loopback: connect and read, follow a planner
 //! stream through the bridge stage, the watchdog's controlled stop, a reflex injected by the
 //! robot, lost and late packets, a robot of another protocol version, a robot that never
-//! answers. `cargo test -p nodes --features franka --test franka_backend`.
+//! answers. `cargo test -p sim_robot --features franka --test franka_backend`.
 #![cfg(feature = "franka")]
 
 use std::net::SocketAddr;
@@ -47,11 +47,11 @@ fn loopback() -> SocketAddr {
     "127.0.0.1:0".parse().unwrap()
 }
 
-/// The default scenario's planner and a fake Panda resting at its first setpoint.
+/// The built-in cell's planner and a fake Panda resting where its task starts.
 fn cell() -> (Planner, FakePanda) {
-    let (sc, _) = nodes::common::load_scenario(None).unwrap();
-    let planner = nodes::planner::planner_for(&sc, None).unwrap();
-    let arm = PandaConfig::resting_at(&planner.last().position).unwrap();
+    let cell = nodes::CellConfig::load(None).unwrap();
+    let planner = nodes::planner::planner_for(&cell, None).unwrap();
+    let arm = PandaConfig::at_task_start(&cell.task).unwrap();
     let mut cfg = FakePandaConfig::new(loopback(), arm);
     cfg.lockstep = Some(LOCKSTEP);
     let fake = FakePanda::start(cfg).unwrap();
@@ -406,8 +406,8 @@ fn takeover_helper_bridge_process() {
         return;
     };
     let addr: SocketAddr = addr.to_str().unwrap().parse().unwrap();
-    let (sc, _) = nodes::common::load_scenario(None).unwrap();
-    let mut rig = Rig::at(nodes::planner::planner_for(&sc, None).unwrap(), addr);
+    let cell = nodes::CellConfig::load(None).unwrap();
+    let mut rig = Rig::at(nodes::planner::planner_for(&cell, None).unwrap(), addr);
     rig.run(60.0, false, |_| {});
 }
 

@@ -9,14 +9,14 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use crate::imaging::RenderedScene;
+use crate::operator::HandTrajectory;
+use crate::scenario::Scenario;
 use anyhow::{Context, Result};
 use msgs::Stage;
 use msgs::clock::{now_ns, s_to_ns};
 use msgs::frames::{FrameHeader, FramePub};
 use msgs::ipc::Ipc;
-use sim_robot::imaging::RenderedScene;
-use sim_robot::operator::HandTrajectory;
-use sim_robot::scenario::Scenario;
 
 /// Shared between the cell loop and the camera thread.
 #[derive(Debug, Default)]
@@ -35,13 +35,16 @@ pub fn spawn(
     seed: u64,
     clock: Arc<Clock>,
 ) -> Result<JoinHandle<Result<u64>>> {
-    let mut cam = RenderedScene::new(&sc.vision, seed).map_err(anyhow::Error::msg)?;
-    let cfg = sc.camera;
+    let mut cam = RenderedScene::new(&sc.vision(), seed).map_err(anyhow::Error::msg)?;
+    let cfg = sc.sim_camera;
     let iso = cfg.extrinsics.isometry();
-    let (w, h) = (sc.vision.intrinsics.width, sc.vision.intrinsics.height);
+    let (w, h) = (
+        sc.cell.camera.intrinsics.width,
+        sc.cell.camera.intrinsics.height,
+    );
     anyhow::ensure!(
         (w as usize) * (h as usize) <= msgs::frames::MAX_FRAME_BYTES,
-        "vision.intrinsics: {w}x{h} is larger than a frame message holds"
+        "camera.intrinsics: {w}x{h} is larger than a frame message holds"
     );
     std::thread::Builder::new()
         .name("sim_camera".into())
@@ -62,7 +65,7 @@ pub fn spawn(
             for k in 0u64.. {
                 let t = k as f64 / cfg.fps;
                 let capture = start + s_to_ns(t);
-                if !crate::common::sleep_until(&ipc, capture, stopped) {
+                if !nodes::common::sleep_until(&ipc, capture, stopped) {
                     break;
                 }
                 let pose = hand.at(t).and_then(|p| {
@@ -76,7 +79,7 @@ pub fn spawn(
                     ..Default::default()
                 };
                 hd.header.stamp(Stage::Capture, capture);
-                if !crate::common::sleep_until(&ipc, capture + s_to_ns(cfg.latency_s), stopped) {
+                if !nodes::common::sleep_until(&ipc, capture + s_to_ns(cfg.latency_s), stopped) {
                     break;
                 }
                 hd.header.stamp(Stage::CameraOut, now_ns());

@@ -1,0 +1,226 @@
+//! The cell configuration: everything the control PC's processes run with, and nothing about a
+//! simulated world. One TOML file per cell (`launch/cells/bench.toml` is the shipped one):
+//!
+//! | table | what | type |
+//! |---|---|---|
+//! | `[task]` | the path the robot repeats | [`planner::TaskConfig`] |
+//! | `[planner]` | the planner's parameters | [`planner::PlannerConfig`] |
+//! | `[perception]` | the tracker, and the camera's pose in the base frame (`extrinsics`) | [`perception::TrackerConfig`] |
+//! | `[camera]` | the camera's calibration and its marker (the frame path) | [`CameraCalibration`] |
+//! | `[robot]` | the tool on the flange | [`RobotCell`] |
+//! | `[workspace]` | the one box the commanded flange stays in (planner and bridge) | [`panda::Workspace`] |
+//!
+//! A scenario of the simulator is a cell plus a simulated world (`sim_robot::scenario`); the
+//! processes of the control PC read only this. Every table but `[task]` has defaults; unknown
+//! keys are refused and a value out of its domain is named (`planner.xi`, `workspace.min`).
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use perception::TrackerConfig;
+use planner::{PlannerConfig, TaskConfig};
+use serde::{Deserialize, Serialize};
+use vision::{DetectorConfig, Intrinsics, TagDetector};
+
+/// The built-in cell: the bench of the default suite (the paper's Figure 6 task, four passes of
+/// 5 s, the shipped planner and tracker, the D435-class camera, no tool, the default box).
+pub const DEFAULT_CELL: &str = include_str!("../../launch/cells/bench.toml");
+
+/// Largest configuration file read (bytes): a cell, a scenario or a process's config is a few
+/// kilobytes; anything larger is not one.
+pub const MAX_CONFIG_BYTES: u64 = 4 << 20;
+
+/// The cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellConfig {
+    /// The task.
+    pub task: TaskConfig,
+    /// Planner settings.
+    #[serde(default)]
+    pub planner: PlannerConfig,
+    /// Perception settings (with the camera's calibrated pose).
+    #[serde(default)]
+    pub perception: TrackerConfig,
+    /// The camera's intrinsics and marker.
+    #[serde(default)]
+    pub camera: CameraCalibration,
+    /// The robot's tool.
+    #[serde(default)]
+    pub robot: RobotCell,
+    /// The workspace box.
+    #[serde(default)]
+    pub workspace: panda::Workspace,
+}
+
+/// `[camera]`: the camera's calibration (`docs/calibration.md`) and the marker it looks for.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraCalibration {
+    /// Intrinsics (OpenCV convention).
+    pub intrinsics: Intrinsics,
+    /// The detector and the marker (family, id, size).
+    pub detector: DetectorConfig,
+}
+
+impl CameraCalibration {
+    /// Check every field; the message names it (`camera.…`).
+    pub fn validate(&self) -> Result<(), String> {
+        self.intrinsics
+            .validate()
+            .map_err(|e| format!("camera.{e}"))?;
+        self.detector.validate().map_err(|e| format!("camera.{e}"))
+    }
+
+    /// The detector for this camera and marker.
+    pub fn detector(&self) -> Result<TagDetector> {
+        TagDetector::new(self.detector.clone(), self.intrinsics)
+            .map_err(anyhow::Error::msg)
+            .context("camera")
+    }
+}
+
+/// `[robot]`: what the cell's Panda carries on its flange.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotCell {
+    /// Tool length beyond the flange along its z axis (m; 0: no tool).
+    pub tool_length_m: f64,
+    /// Tool radius (m).
+    pub tool_radius_m: f64,
+}
+
+impl Default for RobotCell {
+    fn default() -> Self {
+        let t = panda::arm::Tool::default();
+        Self {
+            tool_length_m: t.length_m,
+            tool_radius_m: t.radius_m,
+        }
+    }
+}
+
+impl RobotCell {
+    /// The tool.
+    pub fn tool(&self) -> panda::arm::Tool {
+        panda::arm::Tool {
+            length_m: self.tool_length_m,
+            radius_m: self.tool_radius_m,
+        }
+    }
+
+    /// The arm model with the tool.
+    pub fn arm(&self) -> panda::arm::ArmModel {
+        panda::arm::ArmModel::with(self.tool())
+    }
+}
+
+/// Read a configuration file of at most [`MAX_CONFIG_BYTES`], refusing what is not a regular
+/// file (a device or a pipe would be read without end).
+pub fn read_config_text(path: &Path) -> Result<String> {
+    let meta = std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
+    anyhow::ensure!(
+        meta.is_file(),
+        "{} is not a regular file: a configuration is a TOML file",
+        path.display()
+    );
+    anyhow::ensure!(
+        meta.len() <= MAX_CONFIG_BYTES,
+        "{} is {} bytes: larger than any configuration ({} bytes at most)",
+        path.display(),
+        meta.len(),
+        MAX_CONFIG_BYTES
+    );
+    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+}
+
+impl CellConfig {
+    /// Parse and validate cell text; `name` is used in errors.
+    pub fn parse(text: &str, name: &str) -> Result<Self> {
+        let c: Self = toml::from_str(text).with_context(|| format!("cell {name} is malformed"))?;
+        c.validate().with_context(|| format!("cell {name}"))?;
+        Ok(c)
+    }
+
+    /// Read and validate a cell file (the built-in cell without one).
+    pub fn load(path: Option<&Path>) -> Result<Self> {
+        match path {
+            Some(p) => Self::parse(&read_config_text(p)?, &p.display().to_string()),
+            None => Self::parse(DEFAULT_CELL, "built-in bench"),
+        }
+    }
+
+    /// Check the fields that serde cannot; the message names the field.
+    pub fn validate(&self) -> Result<()> {
+        self.task.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.planner.validate().map_err(|e| {
+            anyhow::anyhow!("{}", e.to_string().replace("field `", "field `planner."))
+        })?;
+        self.perception.validate().map_err(|e| {
+            anyhow::anyhow!("{}", e.to_string().replace("field `", "field `perception."))
+        })?;
+        self.camera.validate().map_err(anyhow::Error::msg)?;
+        self.robot.arm().validate().map_err(anyhow::Error::msg)?;
+        self.workspace.validate().map_err(anyhow::Error::msg)?;
+        Ok(())
+    }
+
+    /// Nominal task time: passes × pass time (s).
+    pub fn nominal_task_time_s(&self) -> f64 {
+        self.task.passes as f64 * self.task.pass_time_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_in_cell_is_the_default_suites_bench() {
+        let c = CellConfig::load(None).unwrap();
+        assert_eq!(
+            c.task,
+            TaskConfig {
+                passes: 4,
+                ..TaskConfig::figure6()
+            }
+        );
+        assert_eq!(c.planner, PlannerConfig::default());
+        assert_eq!(c.perception, TrackerConfig::default());
+        assert_eq!(c.robot, RobotCell::default());
+        assert_eq!(c.workspace, panda::Workspace::default());
+    }
+
+    #[test]
+    fn a_cell_refuses_a_simulated_person_and_names_bad_fields() {
+        let base = DEFAULT_CELL;
+        for (text, field) in [
+            (format!("{base}\n[hand]\nmotion = \"absent\"\n"), "hand"),
+            (
+                base.replace("min = [0.30, -0.36, 0.18]", "min = [0.70, -0.36, 0.18]"),
+                "workspace.min",
+            ),
+            (
+                base.replace("pass_time_s = 5.0", "pass_time_s = -5.0"),
+                "pass_time_s",
+            ),
+            (
+                format!("{base}\n[robot]\ntool_length_m = 0.9\n"),
+                "robot.tool_length_m",
+            ),
+            (format!("{base}\n[planner]\nxi = 2\n"), "planner.xi"),
+        ] {
+            let e = format!("{:#}", CellConfig::parse(&text, "t").unwrap_err());
+            assert!(e.contains(field), "`{e}` does not name {field}");
+        }
+    }
+
+    #[test]
+    fn a_config_read_is_bounded_and_regular() {
+        let e = format!(
+            "{:#}",
+            read_config_text(Path::new("/dev/zero")).unwrap_err()
+        );
+        assert!(e.contains("not a regular file"), "{e}");
+    }
+}

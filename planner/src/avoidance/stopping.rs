@@ -1,0 +1,160 @@
+//! A3 and A9: the stopping-distance rule, for the flange and for the whole arm's closest
+//! point. From the hand's current and predicted positions (the tracker's multistep
+//! predictions, inflated by their uncertainty: [`HandPoint`]) and the robot's commanded
+//! motion, the speed *towards the hand* is limited to the one from which the robot, reacting
+//! after `reaction_s` and braking at `brake_decel_mps2`, stops before the separation falls
+//! below `stop_distance_m` (the speed-and-separation rule, with the hand's predicted motion
+//! instead of a worst-case speed). Motion across the hand is not slowed; a full stop comes only
+//! when the hand is predicted inside the stop distance within the robot's stopping time.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::AvoidanceConfig;
+
+/// The hand as the avoidance sees one obstacle point: where it is predicted, how uncertain,
+/// how fast, and how far ahead.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandPoint {
+    /// Predicted mean (m).
+    pub mean: Vector3<f64>,
+    /// Radius of its uncertainty (m): `uncertainty_k` standard deviations.
+    pub radius: f64,
+    /// Predicted velocity (m/s).
+    pub velocity: Vector3<f64>,
+    /// Horizon of the prediction (s; 0 for the estimate itself).
+    pub horizon_s: f64,
+}
+
+impl HandPoint {
+    /// From a mean, covariance, velocity and horizon, inflated by `k` standard deviations
+    /// (the largest diagonal deviation: cheap, and the largest for an axis-aligned ellipsoid).
+    pub fn new(
+        mean: Vector3<f64>,
+        cov: &Matrix3<f64>,
+        velocity: Vector3<f64>,
+        horizon_s: f64,
+        k: f64,
+    ) -> Self {
+        let var = cov[(0, 0)].max(cov[(1, 1)]).max(cov[(2, 2)]).max(0.0);
+        Self {
+            mean,
+            radius: k * var.sqrt(),
+            velocity,
+            horizon_s,
+        }
+    }
+}
+
+/// A3: the largest `alpha` for which the robot, at `x` moving at `v_now` now and at
+/// `alpha · v_path` along its path, can stop before any hand point comes within
+/// `stop_distance_m`. For each point predicted no further ahead than the robot's stopping time
+/// at full speed (`reaction_s + |v_path| / brake_decel_mps2`), and for the prediction
+/// interpolated at that time, the robot's position is
+/// extrapolated to the point's horizon and its speed towards the point is limited by
+/// [`panda::stopping_speed`] of the separation left beyond the stop distance: continuous in the
+/// separation, and a full stop exactly when a point is predicted inside the stop distance
+/// within the stopping time while the path leads towards it. Motion across or away from the
+/// hand is not slowed.
+pub fn separation_scale(
+    hand: &[HandPoint],
+    x: &Vector3<f64>,
+    v_now: &Vector3<f64>,
+    v_path: &Vector3<f64>,
+    cfg: &AvoidanceConfig,
+) -> f64 {
+    let a = cfg.brake_decel_mps2;
+    let t_stop = cfg.reaction_s + v_path.norm() / a;
+    over_stopping_time(hand, t_stop, |p| {
+        let e = p.mean - (x + v_now * p.horizon_s);
+        let dist = e.norm();
+        // A hand seen poorly may be anywhere in its region (radius inflated by its
+        // uncertainty, an unseen hand's by its reach): the robot approaches the region's
+        // nearest point; a robot inside it has no distance left to stop in.
+        let toward = if dist <= p.radius {
+            v_path.norm()
+        } else {
+            v_path.dot(&(e / dist))
+        };
+        if toward > 1e-9 {
+            panda::stopping_speed(dist - p.radius - cfg.stop_distance_m, a, cfg.reaction_s) / toward
+        } else {
+            1.0
+        }
+    })
+}
+
+/// The smallest of `limit` over the hand points predicted no further ahead than `t_stop`, and
+/// over the prediction interpolated at exactly `t_stop` (so that a rule stays continuous as the
+/// stopping time passes a prediction's horizon); in [0, 1].
+fn over_stopping_time(hand: &[HandPoint], t_stop: f64, limit: impl Fn(&HandPoint) -> f64) -> f64 {
+    let mut alpha = 1.0f64;
+    let mut prev: Option<&HandPoint> = None;
+    for p in hand {
+        if p.horizon_s <= t_stop {
+            alpha = alpha.min(limit(p));
+        } else if let Some(q) = prev.filter(|q| q.horizon_s < t_stop) {
+            let w = (t_stop - q.horizon_s) / (p.horizon_s - q.horizon_s);
+            alpha = alpha.min(limit(&HandPoint {
+                mean: q.mean.lerp(&p.mean, w),
+                radius: q.radius + w * (p.radius - q.radius),
+                velocity: q.velocity.lerp(&p.velocity, w),
+                horizon_s: t_stop,
+            }));
+        }
+        prev = Some(p);
+    }
+    alpha.clamp(0.0, 1.0)
+}
+
+/// The arm as the whole-arm rule sees it: its capsules at the measured joints, and the joint
+/// rates of the flange's current velocity and of its path velocity at `alpha = 1` (the Panda's
+/// Cartesian interface holds the orientation and the elbow, so these are the elbow-held rates).
+#[derive(Debug, Clone, Copy)]
+pub struct ArmMotion {
+    /// The capsules.
+    pub pose: panda::arm::ArmPose,
+    /// Joint rates of the current flange velocity (rad/s).
+    pub dq_now: panda::kinematics::Joints,
+    /// Joint rates of the path velocity at `alpha = 1` (rad/s).
+    pub dq_path: panda::kinematics::Joints,
+}
+
+/// A9: [`separation_scale`] for the whole arm. For each hand point the arm's closest
+/// point (a capsule's surface, `panda::arm`) and its velocities now and along the path give the
+/// same stopping-distance limit on `alpha`, on the gap between the hand's sphere (radius
+/// `hand_radius_m` plus the point's uncertainty) and the arm, kept above `arm_stop_gap_m`. The
+/// point slows with the flange (`alpha` scales every joint rate), so it brakes at the flange's
+/// deceleration times the ratio of its path speed to the flange's.
+pub fn arm_separation_scale(
+    hand: &[HandPoint],
+    arm: &ArmMotion,
+    v_path: &Vector3<f64>,
+    cfg: &AvoidanceConfig,
+) -> f64 {
+    let a = cfg.brake_decel_mps2;
+    let t_stop = cfg.reaction_s + v_path.norm() / a;
+    let flange_speed = v_path.norm().max(1e-6);
+    over_stopping_time(hand, t_stop, |p| {
+        let c = arm.pose.closest(&p.mean, cfg.hand_radius_m);
+        let v_path_c = arm
+            .pose
+            .point_velocity(c.link, &c.surface_point, &arm.dq_path);
+        let v_now_c = arm
+            .pose
+            .point_velocity(c.link, &c.surface_point, &arm.dq_now);
+        let gap = c.gap - p.radius - v_now_c.dot(&c.normal) * p.horizon_s;
+        let toward = if gap <= 0.0 {
+            v_path_c.norm()
+        } else {
+            v_path_c.dot(&c.normal)
+        };
+        if toward > 1e-9 {
+            let ratio = (v_path_c.norm() / flange_speed)
+                .clamp(cfg.arm_decel_ratio_min, cfg.arm_decel_ratio_max);
+            let decel = a * ratio;
+            panda::stopping_speed(gap - cfg.arm_stop_gap_m, decel, cfg.reaction_s) / toward
+        } else {
+            1.0
+        }
+    })
+}

@@ -1,0 +1,221 @@
+//! The avoidance rules one by one.
+
+use nalgebra::Vector3;
+use panda::Workspace;
+use panda::stopping_speed;
+
+use super::evasion::Evasion;
+use super::*;
+
+fn still(mean: Vector3<f64>) -> HandPoint {
+    HandPoint {
+        mean,
+        radius: 0.0,
+        velocity: Vector3::zeros(),
+        horizon_s: 0.0,
+    }
+}
+
+#[test]
+fn graded_scale_is_continuous_in_the_progress() {
+    let grev = [0.0, 1.0 / 6.0, 1.0 / 3.0, 0.5, 2.0 / 3.0, 5.0 / 6.0, 1.0];
+    let a = [1.0, 1.0, 1.0, 0.1, 1.0, 1.0, 1.0];
+    let mut prev = graded_speed_scale(&a, &grev, 0.0, 1.0, 0.5);
+    assert_eq!(prev, 1.0, "far before the state: no effect");
+    let mut min = 1.0f64;
+    for i in 1..=1000 {
+        let u = i as f64 / 1000.0;
+        let s = graded_speed_scale(&a, &grev, u, 1.0, 0.5);
+        assert!((s - prev).abs() < 0.02, "jump at u = {u}: {prev} → {s}");
+        prev = s;
+        min = min.min(s);
+    }
+    assert!(
+        (min - 0.1).abs() < 1e-12,
+        "the state's own value at its abscissa"
+    );
+    assert_eq!(prev, 1.0, "passed long ago: no effect");
+}
+
+#[test]
+fn separation_scale_slows_only_motion_towards_the_hand() {
+    let cfg = AvoidanceConfig::default();
+    let x = Vector3::zeros();
+    let v_path = Vector3::new(0.3, 0.0, 0.0);
+    let ahead = [still(Vector3::new(0.17, 0.0, 0.0))];
+    let beside = [still(Vector3::new(0.0, 0.15, 0.0))];
+    let s_ahead = separation_scale(&ahead, &x, &v_path, &v_path, &cfg);
+    assert!(s_ahead < 0.95 && s_ahead > 0.5, "{s_ahead}");
+    // Moving across a hand 15 cm away: not slowed.
+    assert_eq!(separation_scale(&beside, &x, &v_path, &v_path, &cfg), 1.0);
+    // A hand inside the stop distance ahead: a full stop.
+    let close = [still(Vector3::new(0.1, 0.0, 0.0))];
+    assert_eq!(separation_scale(&close, &x, &v_path, &v_path, &cfg), 0.0);
+    // ...but not when the path leads away from it.
+    let behind = [still(Vector3::new(-0.1, 0.0, 0.0))];
+    assert_eq!(separation_scale(&behind, &x, &v_path, &v_path, &cfg), 1.0);
+    // Closer is slower.
+    let nearer = [still(Vector3::new(0.15, 0.0, 0.0))];
+    assert!(separation_scale(&nearer, &x, &v_path, &v_path, &cfg) < s_ahead);
+}
+
+#[test]
+fn repulsion_across_a_moving_hand() {
+    let hand = Vector3::zeros();
+    let v = Vector3::new(1.3, 0.0, 0.0);
+    // A point straight ahead of the hand: pushed up, not along the hand's motion.
+    let d = repulsion_direction(&Vector3::new(0.2, 0.0, 0.0), &hand, &v, 0.3);
+    assert!(d.dot(&v).abs() < 1e-12 && (d - Vector3::z()).norm() < 1e-12);
+    // Slightly to the side: pushed to that side.
+    let d = repulsion_direction(&Vector3::new(0.2, 0.05, 0.0), &hand, &v, 0.3);
+    assert!((d - Vector3::y()).norm() < 1e-12, "{d}");
+    // A still hand pushes radially.
+    let d = repulsion_direction(&Vector3::new(0.2, 0.0, 0.0), &hand, &Vector3::zeros(), 0.3);
+    assert!((d - Vector3::x()).norm() < 1e-12);
+}
+
+#[test]
+fn evasion_steps_out_of_the_hands_path_and_comes_back() {
+    let cfg = AvoidanceConfig::default();
+    let ws = Workspace::default();
+    let c = Vector3::new(0.5, 0.0, 0.3);
+    let mut e = Evasion::default();
+    // A hand 0.4 m away coming straight at the robot at 1.5 m/s.
+    let mut hand = HandPoint {
+        mean: c + Vector3::new(0.0, 0.4, 0.0),
+        radius: 0.01,
+        velocity: Vector3::new(0.0, -1.5, 0.0),
+        horizon_s: 0.0,
+    };
+    let dt = 0.005;
+    let mut t = 0.0;
+    let mut min_gap = f64::INFINITY;
+    while t < 0.4 {
+        e.retarget(&c, &Vector3::zeros(), Some(&hand), (1.0, 1.0), &cfg, &ws);
+        e.advance(&c, &Vector3::zeros(), dt, &cfg, &ws);
+        hand.mean += hand.velocity * dt;
+        t += dt;
+        let robot = c + e.offset;
+        min_gap = min_gap.min((robot - hand.mean).norm());
+        assert!(e.velocity.norm() <= cfg.max_speed_mps + 1e-12);
+        assert!(e.acceleration.norm() <= cfg.max_accel_mps2 + 1e-9);
+    }
+    // Across the hand's motion (up: the robot was on its line) and back along it, away
+    // from the hand, clear of its path.
+    assert!(
+        e.offset.z > 0.15 && e.offset.y < 0.0 && e.offset.x.abs() < 1e-9,
+        "{:?}",
+        e.offset
+    );
+    assert!(min_gap > 0.12, "closest {min_gap}");
+    // The hand stops where the robot was: the evasion ends but the offset holds while the
+    // hand is near. It leaves: back on the path.
+    hand.velocity = Vector3::zeros();
+    e.retarget(&c, &Vector3::zeros(), Some(&hand), (1.0, 1.0), &cfg, &ws);
+    assert!(!e.evading && e.target == e.offset);
+    for _ in 0..600 {
+        e.retarget(&c, &Vector3::zeros(), None, (1.0, 1.0), &cfg, &ws);
+        e.advance(&c, &Vector3::zeros(), dt, &cfg, &ws);
+    }
+    assert!(e.offset.norm() < 1e-3, "{:?}", e.offset);
+}
+
+/// The ready pose moving its flange at 0.8 m/s along +y, and a hand `d` from the forearm's
+/// midpoint on the side that point moves to.
+fn arm_case(
+    d: f64,
+) -> (
+    ArmMotion,
+    Vector3<f64>,
+    Vector3<f64>,
+    nalgebra::Matrix6x3<f64>,
+    HandPoint,
+) {
+    let q = panda::kinematics::Joints::from_row_slice(&panda::Q_HOME);
+    let (j, flange) = panda::kinematics::jacobian(&q);
+    let m = panda::kinematics::elbow_held_map(&j).unwrap();
+    let pose = panda::arm::ArmModel::default().place(&q);
+    let v_path = Vector3::new(0.0, 0.8, 0.0);
+    let dq = panda::kinematics::elbow_held_rates(&m, &v_path);
+    let p = pose.segment_point(2, 0.5);
+    let vp = pose.point_velocity(2, &p, &dq);
+    let hand = still(p + vp.normalize() * d);
+    let arm = ArmMotion {
+        pose,
+        dq_now: dq,
+        dq_path: dq,
+    };
+    (arm, flange.translation.vector, v_path, m, hand)
+}
+
+#[test]
+fn the_arm_rule_sees_a_hand_at_the_forearm_that_the_flange_rule_does_not() {
+    let cfg = AvoidanceConfig::default();
+    // The hand's sphere 0.05 m from the forearm's capsule, 1 cm beyond the stop gap.
+    let (arm, x, v_path, _, hand) = arm_case(0.17);
+    assert!((hand.mean - x).norm() > 0.3, "the flange is far");
+    assert_eq!(separation_scale(&[hand], &x, &v_path, &v_path, &cfg), 1.0);
+    let s = arm_separation_scale(&[hand], &arm, &v_path, &cfg);
+    assert!(s > 0.0 && s < 1.0, "slowed: {s}");
+    // Nearer, the gap (0.13 − 0.08 − 0.04) is inside the stop gap: a stop.
+    let (arm, _, _, _, near) = arm_case(0.13);
+    assert_eq!(arm_separation_scale(&[near], &arm, &v_path, &cfg), 0.0);
+    // Moving the other way the forearm leaves the hand: not slowed.
+    let back = ArmMotion {
+        dq_now: -arm.dq_now,
+        dq_path: -arm.dq_path,
+        ..arm
+    };
+    assert_eq!(arm_separation_scale(&[near], &back, &(-v_path), &cfg), 1.0);
+}
+
+#[test]
+fn the_arm_guard_brakes_only_what_brings_the_arm_closer() {
+    let cfg = AvoidanceConfig::default();
+    let (arm, _, v_path, m, hand) = arm_case(0.13);
+    let mut v = v_path;
+    let removed = arm_guard([&hand], &arm.pose, &m, &mut v, 0.04, &cfg);
+    assert!(removed.norm() > 0.0);
+    // What is left no longer moves the forearm's nearest point towards the hand.
+    let c = arm.pose.closest(&hand.mean, cfg.hand_radius_m);
+    let rates = panda::kinematics::elbow_held_rates(&m, &v);
+    let toward = arm
+        .pose
+        .point_velocity(c.link, &c.surface_point, &rates)
+        .dot(&c.normal);
+    assert!(toward <= 1e-9, "{toward}");
+    let mut away = -v_path;
+    assert_eq!(
+        arm_guard([&hand], &arm.pose, &m, &mut away, 0.04, &cfg),
+        Vector3::zeros()
+    );
+    assert_eq!(away, -v_path);
+}
+
+#[test]
+fn the_guard_brakes_the_approach_and_keeps_the_slide() {
+    let hand = [still(Vector3::new(0.1, 0.0, 0.0))];
+    let x = Vector3::zeros();
+    // Inside the guard distance: no approach at all, the motion across is kept.
+    let mut v = Vector3::new(2.0, 2.0, 0.0);
+    guard(&hand, &x, &mut v, 0.17, 2.5);
+    assert!((v - Vector3::new(0.0, 2.0, 0.0)).norm() < 1e-12);
+    // Moving away is untouched.
+    let mut away = Vector3::new(-1.0, 0.0, 0.0);
+    assert_eq!(guard(&hand, &x, &mut away, 0.17, 2.5), Vector3::zeros());
+    // Further out, the approach is limited to the speed that stops at the guard distance.
+    let far = [still(Vector3::new(0.3, 0.0, 0.0))];
+    let mut v2 = Vector3::x();
+    guard(&far, &x, &mut v2, 0.17, 2.5);
+    assert!((v2.x - stopping_speed(0.13, 2.5, 0.0)).abs() < 1e-12);
+    // Integrated towards a still hand, the command stops at the guard distance.
+    let mut p = Vector3::zeros();
+    let mut vel = Vector3::new(0.5, 0.0, 0.0);
+    for _ in 0..2000 {
+        let mut v = vel;
+        guard(&far, &p, &mut v, 0.17, 2.5);
+        p += v * 0.001;
+        vel = Vector3::new(0.5, 0.0, 0.0);
+    }
+    assert!((0.3 - p.x - 0.17).abs() < 0.005, "{}", p.x);
+}
