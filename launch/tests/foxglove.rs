@@ -3,7 +3,7 @@
 //! names only what recordings hold, and `hrc replay --serve` plays a recording to a
 //! `foxglove.websocket.v1` client. One recorded run is shared by the tests.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use foxglove::Decode;
 use foxglove::messages as fg;
-use launch::ops::recording::Recording;
+use launch::ops::recording::reader::Recording;
 use serde_json::Value;
 
 fn hrc() -> Command {
@@ -253,7 +253,7 @@ fn replay_serves_a_recording_to_a_foxglove_websocket_client() {
     assert!(c.server_name.starts_with("hrc replay"), "{}", c.server_name);
     assert_eq!(
         c.channels.len(),
-        launch::ops::encode::channels().len(),
+        launch::ops::recording::encode::channels().len(),
         "every recorded channel: {:?}",
         c.channels.keys()
     );

@@ -8,10 +8,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use launch::ops::recording::Recording;
+use launch::ops::recording::reader::Recording;
 use serde_json::Value;
 
-mod common;
+use crate::common;
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 

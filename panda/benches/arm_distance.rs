@@ -1,4 +1,4 @@
-//! `cargo bench -p panda --bench arm_distance`
+//! `cargo bench -p panda --features bench --bench arm_distance`
 //!
 //! * `arm_distance/place_and_5_points`: the capsules placed at one configuration (a forward
 //!   pass) and the whole-arm closest point, with its velocity, for the estimate and four

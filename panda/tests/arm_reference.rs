@@ -1,38 +1,22 @@
-//! The capsule distance against an independent computation on 10⁴ random configurations and
-//! hands: the capsules placed from franka-rs's joint frames (`franka::Model::native_fer`, not
-//! our kinematics), each segment sampled densely (1000 points) and the best sample refined by
-//! golden-section search on the (convex) distance along the segment — no closed-form
+//! The capsule distance against an independent computation on 10⁴ cases (250 random
+//! configurations, 40 hands each): the capsules placed from franka-rs's joint frames
+//! (`franka::Model::native_fer`, not our kinematics: `panda/tests/data/franka_rs.json`, written
+//! by `panda/reference`), each segment sampled densely (1000 points) and the best sample refined
+//! by golden-section search on the (convex) distance along the segment — no closed-form
 //! projection. Gap, link and closest point must agree to 1e-9 m.
 
-mod common;
-use common::{IDENTITY, Rng};
-use franka::{Frame, Model};
+use crate::common;
+use common::{Case, Rng, reference};
 use nalgebra::Vector3;
 use panda::arm::{ArmModel, CAPSULES};
 use panda::kinematics::Joints;
-use panda::{DOF, Q_MAX, Q_MIN};
 
 /// The segment ends from franka-rs's frames, in the order of `PANDA_CAPSULES` (base, upper arm,
 /// forearm, wrist, flange, tool of length `tool`).
-fn franka_segments(
-    model: &Model,
-    q: &[f64; DOF],
-    tool: f64,
-) -> [(Vector3<f64>, Vector3<f64>); CAPSULES] {
-    let origin = |f: Frame| {
-        let m = model.pose_q(f, q, &IDENTITY, &IDENTITY);
-        (
-            Vector3::new(m[12], m[13], m[14]),
-            Vector3::new(m[8], m[9], m[10]),
-        )
-    };
-    let (j1, _) = origin(Frame::Joint1);
-    let (j2, _) = origin(Frame::Joint2);
-    let (j4, _) = origin(Frame::Joint4);
-    let (j5, _) = origin(Frame::Joint5);
-    let (j6, _) = origin(Frame::Joint6);
-    let (j7, _) = origin(Frame::Joint7);
-    let (fl, z) = origin(Frame::Flange);
+fn franka_segments(c: &Case, tool: f64) -> [(Vector3<f64>, Vector3<f64>); CAPSULES] {
+    let o = |i: usize| Vector3::from(c.origins[i]);
+    let (j1, j2, j4, j5, j6, j7, fl) = (o(0), o(1), o(2), o(3), o(4), o(5), o(6));
+    let z = Vector3::from(c.flange_z);
     [
         (Vector3::zeros(), j1),
         (j2, j4),
@@ -71,17 +55,15 @@ fn sampled_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> (f6
 
 #[test]
 fn capsule_distance_matches_franka_frames_and_sampling_on_10000_cases() {
-    let model = Model::native_fer();
+    let r = reference();
     let arm = ArmModel::with_tool(0.1, 0.05);
     let mut rng = Rng::new(0x15066);
     let (mut worst_gap, mut worst_point) = (0.0f64, 0.0f64);
     let mut near = 0;
     for case in 0..10_000 {
-        let mut q = [0.0; DOF];
-        for i in 0..DOF {
-            q[i] = rng.range(Q_MIN[i], Q_MAX[i]);
-        }
-        let segs = franka_segments(&model, &q, arm.tool_length_m);
+        let c = &r.cases[case / 40];
+        let q = c.q;
+        let segs = franka_segments(c, arm.tool_length_m);
         // A hand anywhere in a 1.6 m box around the robot, or near one link (a third of cases).
         let hand = if case % 3 == 0 {
             let (a, b) = segs[case % CAPSULES];

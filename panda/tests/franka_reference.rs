@@ -1,41 +1,38 @@
-//! Our Panda model against an independent one, franka-rs 0.4: the kinematics against its
-//! offline FER model (`franka::Model::native_fer`) on 1000 random configurations inside the
-//! joint limits, and our error names against libfranka's.
+//! Our Panda model against an independent one, franka-rs 0.4's offline FER model
+//! (`franka::Model::native_fer`): the kinematics on 250 random configurations inside the joint
+//! limits, the ready pose, and our error names against libfranka's. The vectors are franka-rs's
+//! own output, `panda/tests/data/franka_rs.json`, written by `panda/reference` (`cargo run
+//! --release --manifest-path panda/reference/Cargo.toml > panda/tests/data/franka_rs.json`), so
+//! that the tests need not build franka-rs.
 
-mod common;
-use common::{IDENTITY, Rng};
-use franka::{Frame, Model};
+use crate::common;
+use common::reference;
 use nalgebra::Vector3;
+use panda::Q_HOME;
 use panda::kinematics::{Joints, flange_pose, jacobian};
-use panda::{DOF, Q_HOME, Q_MAX, Q_MIN};
 
 #[test]
-fn forward_kinematics_and_jacobian_match_franka_rs_on_1000_configurations() {
-    let model = Model::native_fer();
-    let mut rng = Rng::new(15066);
+fn forward_kinematics_and_jacobian_match_franka_rs_on_250_configurations() {
+    let r = reference();
+    assert_eq!(r.cases.len(), 250);
     let (mut worst_p, mut worst_r, mut worst_j) = (0.0f64, 0.0f64, 0.0f64);
-    for _ in 0..1000 {
-        let mut q = [0.0; DOF];
-        for i in 0..DOF {
-            q[i] = rng.range(Q_MIN[i], Q_MAX[i]);
-        }
-        let theirs = model.pose_q(Frame::Flange, &q, &IDENTITY, &IDENTITY);
-        let ours = flange_pose(&Joints::from_row_slice(&q)).to_homogeneous();
-        for c in 0..4 {
-            for r in 0..3 {
-                let d = (ours[(r, c)] - theirs[c * 4 + r]).abs();
-                if c == 3 {
+    for c in &r.cases {
+        let q = Joints::from_row_slice(&c.q);
+        let ours = flange_pose(&q).to_homogeneous();
+        for col in 0..4 {
+            for row in 0..3 {
+                let d = (ours[(row, col)] - c.flange[col * 4 + row]).abs();
+                if col == 3 {
                     worst_p = worst_p.max(d);
                 } else {
                     worst_r = worst_r.max(d);
                 }
             }
         }
-        let jt = model.zero_jacobian_q(Frame::Flange, &q, &IDENTITY, &IDENTITY);
-        let (j, _) = jacobian(&Joints::from_row_slice(&q));
-        for c in 0..DOF {
-            for r in 0..6 {
-                worst_j = worst_j.max((j[(r, c)] - jt[c * 6 + r]).abs());
+        let (j, _) = jacobian(&q);
+        for col in 0..7 {
+            for row in 0..6 {
+                worst_j = worst_j.max((j[(row, col)] - c.jacobian[col * 6 + row]).abs());
             }
         }
     }
@@ -62,18 +59,20 @@ fn home_pose_flange_position() {
         doc.contains("(0.306891, 0, 0.590282) m"),
         "docs/sim_robot.md must give the ready-pose flange as computed"
     );
-    let theirs = Model::native_fer().pose_q(Frame::Flange, &Q_HOME, &IDENTITY, &IDENTITY);
+    let theirs = reference().home_flange;
     assert!((p - Vector3::new(theirs[12], theirs[13], theirs[14])).amax() < 1e-12);
 }
 
 #[test]
 fn every_error_name_is_libfrankas() {
+    let names = reference().error_names;
+    assert!(names.len() > 30, "libfranka's list");
     for e in panda::PandaError::ALL {
         if e == panda::PandaError::NonFiniteCommand {
             continue; // an exception in libfranka, not a robot error
         }
         assert!(
-            franka::ERROR_NAMES.contains(&e.name().as_str()),
+            names.contains(&e.name()),
             "{} is not a libfranka error name",
             e.name()
         );

@@ -1,4 +1,4 @@
-//! `cargo bench -p perception --bench perception_update`: one observation update plus the
+//! `cargo bench -p perception --features bench --bench perception_update`: one observation update plus the
 //! estimate with all four predictions (target ≤ 5 µs), for the CV and CA models.
 
 use std::hint::black_box;

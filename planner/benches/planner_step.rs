@@ -1,10 +1,10 @@
-//! `cargo bench -p planner --bench planner_step`
+//! `cargo bench -p planner --features bench --bench planner_step`
 //!
 //! * `planner_step/n7_obs1`: the paper's set-up (N = 7, one obstacle point). Target ≤ 2 µs.
 //! * `planner_step/n64_obs8`: N = 64 with 8 obstacle points. Target ≤ 40 µs.
 //! * `planner_step/n7_obs5_arm`: N = 7 with the estimate and four predictions and the measured
 //!   joints, so the whole-arm rule and guard (deviation 5) run too. Target ≤ 2 µs for the arm's
-//!   part (`cargo bench -p panda --bench arm_distance`).
+//!   part (`cargo bench -p panda --features bench --bench arm_distance`).
 //! * `scaling/*`: N ∈ {8, 16, 32, 64} × obstacle points ∈ {1, 8}, to check linear scaling.
 
 use std::hint::black_box;

@@ -1,4 +1,4 @@
-//! `cargo bench -p sim_robot --bench panda_step`: one simulated-Panda 1 kHz cycle (low-pass,
+//! `cargo bench -p sim_robot --features bench --bench panda_step`: one simulated-Panda 1 kHz cycle (low-pass,
 //! checks, IK, joint checks) while following a circle (target ≤ 20 µs).
 
 use std::hint::black_box;

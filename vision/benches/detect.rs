@@ -1,5 +1,5 @@
 //! Detection plus pose per 640×480 frame (issue 6: ≤ 15 ms), and the renderer's cost.
-//! `cargo bench -p vision --bench detect`
+//! `cargo bench -p vision --features bench --bench detect`
 
 use std::hint::black_box;
 

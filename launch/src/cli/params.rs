@@ -9,7 +9,7 @@ use planner::physical::Implied;
 /// `hrc params` arguments.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Configuration file: a scenario, a task file (its [planner] table is used) or a bare
+    /// Configuration file: a cell, a scenario, a task file (its [planner] table is used) or a bare
     /// planner configuration; the defaults without one.
     #[arg(long)]
     pub config: Option<PathBuf>,

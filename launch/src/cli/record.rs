@@ -1,10 +1,10 @@
-//! `hrc record`: every topic to an MCAP file ([`crate::ops::record`]).
+//! `hrc record`: every topic to an MCAP file ([`crate::ops::recording::writer`]).
 
 use std::path::PathBuf;
 
 use anyhow::Result;
 
-use crate::ops::record::{self, RecordOptions};
+use crate::ops::recording::writer::{self, RecordOptions};
 
 /// `hrc record` arguments.
 #[derive(Debug, clap::Args)]
@@ -63,7 +63,7 @@ pub fn run(a: Args) -> Result<()> {
             "--recover: {} exists; give another --out",
             out.display()
         );
-        let r = crate::ops::recover::recover(part, &out)?;
+        let r = crate::ops::recording::recovery::recover(part, &out)?;
         tracing::info!(
             messages = r.messages,
             channels = r.channels,
@@ -84,7 +84,7 @@ pub fn run(a: Args) -> Result<()> {
     );
     let out = match a.out {
         Some(o) => o,
-        None => record::default_out(&std::env::current_dir()?),
+        None => writer::default_out(&std::env::current_dir()?),
     };
     #[allow(unused_mut)]
     let mut cell = a
@@ -95,7 +95,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(p) = &a.scenario {
         cell = Some(sim_robot::scenario::load_scenario(Some(p))?.0.cell);
     }
-    record::run(&RecordOptions {
+    writer::run(&RecordOptions {
         prefix: a.prefix,
         out,
         cell,

@@ -26,7 +26,7 @@ pub struct Args {
     pub wait: f64,
     /// Play every channel to Foxglove over WebSocket on this address instead (Foxglove's
     /// usual one: 127.0.0.1:8765), rather than into the pipeline.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::ops::record::DEFAULT_LIVE)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::ops::recording::writer::DEFAULT_LIVE)]
     pub serve: Option<std::net::SocketAddr>,
 }
 

@@ -146,14 +146,14 @@ fn record(
     scenario_text: Vec<u8>,
     a: &Args,
 ) -> Result<sim::SimRun> {
-    use crate::ops::encode::{RunEncoder, channels, wall_offset_now};
-    use crate::ops::sink::{Attachment, McapSink, Sinks};
-    let scene_period_s = crate::ops::scene::SCENE_PERIOD_S;
+    use crate::ops::recording::encode::{RunEncoder, channels, wall_offset_now};
+    use crate::ops::recording::sink::{Attachment, McapSink, Sinks};
+    let scene_period_s = crate::ops::recording::scene::SCENE_PERIOD_S;
     let sinks = Sinks {
         mcap: Some(McapSink::create(file, &channels())?),
         live: None,
     };
-    let scene = crate::ops::scene::SceneModel::new(&sc.cell, scene_period_s)?;
+    let scene = crate::ops::recording::scene::SceneModel::new(&sc.cell, scene_period_s)?;
     // Scenario time 0 is now on the wall clock.
     let offset = wall_offset_now() + msgs::clock::now_ns() as i128 - sim::virtual_ns(0.0) as i128;
     let mut enc = RunEncoder::new(sinks, Some(scene), scene_period_s, offset);

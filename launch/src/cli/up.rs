@@ -53,7 +53,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let out_dir = match a.out {
         Some(o) => o,
-        None => crate::ops::record::default_out(&std::env::current_dir()?)
+        None => crate::ops::recording::writer::default_out(&std::env::current_dir()?)
             .parent()
             .map(PathBuf::from)
             .context("run folder")?,

@@ -9,7 +9,7 @@ use anyhow::Result;
 use nodes::stages::planner::RobotFeedback;
 use sim_robot::scenario::Scenario;
 
-use crate::ops::encode::RunEncoder;
+use crate::ops::recording::encode::RunEncoder;
 
 /// The engine's messages into a recording, as the recorder writes the processes'.
 pub struct Recorder<'a>(pub &'a mut RunEncoder);

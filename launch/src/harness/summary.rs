@@ -8,8 +8,8 @@ use sim_robot::judge::{Finish, SETTLE_S};
 use sim_robot::scenario::Scenario;
 
 use super::metrics::RunMetrics;
-use crate::ops::recording::Recording;
-use crate::ops::records::SetpointRec;
+use crate::ops::recording::reader::Recording;
+use crate::ops::recording::schema::SetpointRec;
 
 /// The metrics of a recorded run of scenario `sc` whose hand left at `hand_left` (s), and
 /// whether it passed (safe, and done within the scenario's budget).

@@ -112,10 +112,10 @@ fn default_camera_fps() -> f64 {
     2.0
 }
 fn default_live() -> String {
-    crate::ops::record::DEFAULT_LIVE.into()
+    crate::ops::recording::writer::DEFAULT_LIVE.into()
 }
 fn default_scene_period() -> f64 {
-    crate::ops::scene::SCENE_PERIOD_S
+    crate::ops::recording::scene::SCENE_PERIOD_S
 }
 fn default_stop_timeout() -> f64 {
     3.0

@@ -14,8 +14,8 @@ use anyhow::{Context, Result};
 use msgs::{STAGE_NAMES, Stage};
 use serde::Serialize;
 
-use crate::ops::recording::Recording;
-use crate::ops::records::StateRec;
+use crate::ops::recording::reader::Recording;
+use crate::ops::recording::schema::StateRec;
 
 /// Percentiles of a sample (µs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

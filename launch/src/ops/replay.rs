@@ -13,7 +13,7 @@ use msgs::clock::{now_ns, ns_to_s};
 use msgs::ipc::Ipc;
 use msgs::{Header, Stage, topics};
 
-use crate::ops::recording::Recording;
+use crate::ops::recording::reader::Recording;
 
 /// What to republish.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

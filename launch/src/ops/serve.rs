@@ -1,5 +1,5 @@
 //! `hrc replay FILE --serve ADDR`: a recording played to Foxglove over WebSocket (the live view's
-//! server, [`crate::ops::sink::LiveSink`]) with its recorded spacing: every channel of the file,
+//! server, [`crate::ops::recording::sink::LiveSink`]) with its recorded spacing: every channel of the file,
 //! with its schema, advertised at once; the messages at their log times (scaled by the speed).
 
 use std::path::Path;
@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
-use crate::ops::sink::{ChannelSpec, LiveSink};
+use crate::ops::recording::sink::{ChannelSpec, LiveSink};
 
 /// What a played file contained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

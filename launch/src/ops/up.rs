@@ -248,7 +248,7 @@ fn recover_segment(seg: &Path) {
     if seg.exists() || !part.exists() {
         return;
     }
-    match crate::ops::recover::recover(&part, seg) {
+    match crate::ops::recording::recovery::recover(&part, seg) {
         Ok(r) => {
             tracing::warn!(messages = r.messages, file = %seg.display(), "recording recovered");
             let _ = std::fs::remove_file(&part);
@@ -326,7 +326,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         None => file.live_addr()?,
     };
     // The recorder, supervised: a recorder that dies has its file recovered (every finished
-    // chunk, `crate::ops::recover`) and a new one records into the next segment, `run.2.mcap`,
+    // chunk, `crate::ops::recording::recovery`) and a new one records into the next segment, `run.2.mcap`,
     // `run.3.mcap`, …; the summary reads them all. The run's context travels with the
     // recording: the cell, the scenario, the launch file, every config a process is given.
     let mut recorder_args: Vec<String> = vec![
@@ -421,10 +421,10 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
     sup.shut_down(timeout);
     // The summary is computed from the recording; without one there is none.
     let summary = if file.record {
-        let mut rec = crate::ops::recording::Recording::load(&mcap)?;
+        let mut rec = crate::ops::recording::reader::Recording::load(&mcap)?;
         for k in 2..=sup.segments() {
             let seg = opts.out_dir.join(format!("run.{k}.mcap"));
-            rec.append(crate::ops::recording::Recording::load(&seg)?);
+            rec.append(crate::ops::recording::reader::Recording::load(&seg)?);
         }
         #[cfg(feature = "sim")]
         let (metrics, passed) = match &world {

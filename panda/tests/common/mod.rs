@@ -20,7 +20,36 @@ impl Rng {
     }
 }
 
-/// The identity as a column-major 4×4 (franka-rs's frame arguments).
-pub const IDENTITY: [f64; 16] = [
-    1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-];
+/// One configuration of franka-rs's model (`panda/reference`).
+#[derive(Debug, serde::Deserialize)]
+#[allow(dead_code)]
+pub struct Case {
+    /// Joint positions (rad).
+    pub q: [f64; 7],
+    /// The flange's pose, column-major 4×4.
+    pub flange: Vec<f64>,
+    /// The flange's zero Jacobian, column-major 6×7.
+    pub jacobian: Vec<f64>,
+    /// The origins of joint frames 1, 2, 4, 5, 6, 7 and the flange (m).
+    pub origins: [[f64; 3]; 7],
+    /// The flange's z axis.
+    pub flange_z: [f64; 3],
+}
+
+/// franka-rs's vectors.
+#[derive(Debug, serde::Deserialize)]
+#[allow(dead_code)]
+pub struct Reference {
+    /// The configurations.
+    pub cases: Vec<Case>,
+    /// The ready pose's flange, column-major 4×4.
+    pub home_flange: Vec<f64>,
+    /// libfranka's error names.
+    pub error_names: Vec<String>,
+}
+
+/// franka-rs's vectors (`panda/tests/data/franka_rs.json`).
+#[allow(dead_code)]
+pub fn reference() -> Reference {
+    serde_json::from_str(include_str!("../data/franka_rs.json")).expect("franka_rs.json")
+}

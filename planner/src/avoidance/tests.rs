@@ -219,3 +219,213 @@ fn the_guard_brakes_the_approach_and_keeps_the_slide() {
     }
     assert!((0.3 - p.x - 0.17).abs() < 0.005, "{}", p.x);
 }
+
+/// The layer with every rule on but `off`, after [`Avoidance::prepare`] on `obstacles`.
+fn layer(off: Option<&str>, obstacles: &[crate::ObstaclePoint]) -> Avoidance {
+    let mut cfg = AvoidanceConfig::default();
+    if let Some(name) = off {
+        let flag = match name {
+            "graded" => &mut cfg.graded,
+            "cov_cap" => &mut cfg.cov_cap,
+            "stop_rule" => &mut cfg.stop_rule,
+            "unseen_region" => &mut cfg.unseen_region,
+            "across" => &mut cfg.across,
+            "evade" => &mut cfg.evade,
+            "bypass" => &mut cfg.bypass,
+            "guard" => &mut cfg.guard,
+            "arm" => &mut cfg.arm,
+            "arm_guard" => &mut cfg.arm_guard,
+            _ => unreachable!(),
+        };
+        *flag = false;
+    }
+    let mut a = Avoidance::new(cfg, 8);
+    a.prepare(obstacles);
+    a
+}
+
+fn point(
+    mean: Vector3<f64>,
+    velocity: Vector3<f64>,
+    sigma: f64,
+    age_s: f64,
+) -> crate::ObstaclePoint {
+    crate::ObstaclePoint {
+        mean,
+        cov: nalgebra::Matrix3::identity() * sigma * sigma,
+        velocity,
+        horizon_s: 0.0,
+        age_s,
+    }
+}
+
+/// What each rule decides in one situation built for it; `None` where it does not apply.
+#[derive(Debug, PartialEq)]
+struct Decisions {
+    graded: Option<f64>,
+    cov_cap: f64,
+    across: Option<f64>,
+    unseen_radius: f64,
+    stop_rule: f64,
+    arm: f64,
+    evade: f64,
+    bypass: f64,
+    guard: f64,
+    arm_guard: f64,
+}
+
+fn decide(off: Option<&str>) -> Decisions {
+    let dt = 0.005;
+    let x = Vector3::new(0.5, 0.0, 0.3);
+    let v = Vector3::new(0.0, 0.3, 0.0);
+    // Eq. (5)/(8) hooks with a hand seen poorly (5 cm).
+    let seen = point(
+        x + Vector3::new(0.0, 0.12, 0.0),
+        Vector3::zeros(),
+        0.05,
+        0.0,
+    );
+    let a = layer(off, &[seen]);
+    let graded = a.alpha_hat(&[1.0, 0.1, 1.0], &[0.0, 0.5, 1.0], 0.45);
+    let cov_cap = a.covariance(&seen)[(0, 0)];
+    let across = a.repulsion_across();
+    // A hand unseen for 0.4 s: its region (A4).
+    let a = layer(off, &[point(x, Vector3::zeros(), 0.005, 0.4)]);
+    let unseen_radius = a.hand[0].radius;
+    // A still hand 12 cm ahead along the path: the flange's stopping rule (A3).
+    let mut a = layer(off, &[seen]);
+    let stop_rule = a.separation(None, &x, &v, &v, false).0;
+    // A hand 0.13 m from the forearm where the arm's motion leads: the arm's rule (A9).
+    let (arm, flange, v_path, _, hand) = arm_case(0.13);
+    let q = panda::Q_HOME;
+    let _ = arm;
+    let mut a = layer(off, &[point(hand.mean, Vector3::zeros(), 0.005, 0.0)]);
+    let alpha_arm = a.separation(Some(&q), &flange, &v_path, &v_path, false).1;
+    // ...and the arm's guard (A10) on the command that moves the forearm towards it.
+    let (_, v_out, _) = a.command(flange, v_path, Vector3::zeros(), &flange, &v_path, 1.0, dt);
+    let arm_guard = v_out.norm();
+    // A hand coming at the command at 1.5 m/s: the evasion's offset (A6).
+    let coming = point(
+        x + Vector3::new(0.0, 0.0, 0.4),
+        Vector3::new(0.0, 0.0, -1.5),
+        0.005,
+        0.0,
+    );
+    let mut a = layer(off, &[coming]);
+    a.command(
+        x,
+        Vector3::zeros(),
+        Vector3::zeros(),
+        &x,
+        &Vector3::x(),
+        1.0,
+        dt,
+    );
+    let evade = a.evasion.target.norm();
+    // A still hand 10 cm beside the path: the bypass's offset (A7).
+    let beside = point(
+        x + Vector3::new(0.0, 0.1, 0.0),
+        Vector3::zeros(),
+        0.005,
+        0.0,
+    );
+    let mut a = layer(off, &[beside]);
+    a.command(
+        x,
+        Vector3::zeros(),
+        Vector3::zeros(),
+        &x,
+        &Vector3::x(),
+        1.0,
+        dt,
+    );
+    let bypass = a.evasion.target.norm();
+    // A still hand 10 cm ahead of a command moving at it: the flange's guard (A8).
+    let ahead = point(
+        x + Vector3::new(0.1, 0.0, 0.0),
+        Vector3::zeros(),
+        0.005,
+        0.0,
+    );
+    let mut a = layer(off, &[ahead]);
+    let (_, v_out, _) = a.command(
+        x,
+        Vector3::new(0.2, 0.0, 0.0),
+        Vector3::zeros(),
+        &x,
+        &Vector3::x(),
+        1.0,
+        dt,
+    );
+    let guard = v_out.x;
+    Decisions {
+        graded,
+        cov_cap,
+        across,
+        unseen_radius,
+        stop_rule,
+        arm: alpha_arm,
+        evade,
+        bypass,
+        guard,
+        arm_guard,
+    }
+}
+
+#[test]
+fn every_rule_switches_off_on_its_own_and_only_itself() {
+    let on = decide(None);
+    // With every rule on, each one acts in its situation.
+    assert!(on.graded.is_some_and(|g| g < 0.5), "{on:?}");
+    assert!(on.cov_cap < 0.05 * 0.05 && on.across.is_some(), "{on:?}");
+    assert!(
+        on.unseen_radius > 0.1 && on.stop_rule < 1.0 && on.arm == 0.0,
+        "{on:?}"
+    );
+    assert!(on.evade > 0.1 && on.bypass > 0.05, "{on:?}");
+    assert!(on.guard < 0.2 && on.arm_guard < 0.8, "{on:?}");
+    let paper = |name: &str, d: &Decisions| match name {
+        "graded" => d.graded.is_none(),
+        "cov_cap" => (d.cov_cap - 0.05 * 0.05).abs() < 1e-15,
+        "across" => d.across.is_none(),
+        "unseen_region" => d.unseen_radius < 0.01,
+        "stop_rule" => d.stop_rule == 1.0,
+        "arm" => d.arm == 1.0,
+        "evade" => d.evade == 0.0,
+        "bypass" => d.bypass == 0.0,
+        "guard" => d.guard == 0.2,
+        "arm_guard" => (d.arm_guard - 0.8).abs() < 1e-12,
+        _ => unreachable!(),
+    };
+    let names = [
+        "graded",
+        "cov_cap",
+        "across",
+        "unseen_region",
+        "stop_rule",
+        "arm",
+        "evade",
+        "bypass",
+        "guard",
+        "arm_guard",
+    ];
+    for off in names {
+        let d = decide(Some(off));
+        assert!(paper(off, &d), "{off} off: {d:?}");
+        for other in names.iter().filter(|n| **n != off) {
+            // The others keep deciding as they did (the flange's guard also guards a command
+            // the arm's guard no longer slows, so that pair is let be).
+            if (off, *other) == ("arm_guard", "guard") || (off, *other) == ("guard", "arm_guard") {
+                continue;
+            }
+            assert!(!paper(other, &d), "{off} off also switched {other}: {d:?}");
+        }
+    }
+    // And the master switch: everything off.
+    let mut a = Avoidance::new(AvoidanceConfig::off(), 4);
+    let p = point(Vector3::new(0.5, 0.1, 0.3), Vector3::zeros(), 0.05, 1.0);
+    a.prepare(&[p]);
+    assert!(!a.sees_hand() && a.alpha_hat(&[0.0], &[0.0], 0.0).is_none());
+    assert_eq!(a.covariance(&p), p.cov);
+    assert!(a.repulsion_across().is_none());
+}

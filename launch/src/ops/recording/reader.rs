@@ -7,7 +7,9 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use serde::de::DeserializeOwned;
 
-use crate::ops::records::{CommandRec, MarkerRec, ObstacleRec, SetpointRec, StateRec, TruthRec};
+use crate::ops::recording::schema::{
+    CommandRec, MarkerRec, ObstacleRec, SetpointRec, StateRec, TruthRec,
+};
 
 /// A record with the time the recorder took it (ns).
 #[derive(Debug, Clone)]

@@ -1,7 +1,7 @@
 //! `hrc record`: subscribes to every topic and writes an MCAP file that Foxglove opens, off the
 //! real-time path (its own process), and serves the same channels live to Foxglove over
 //! WebSocket when asked (`--live 127.0.0.1:8765`). The channels, their schemas and their times
-//! are [`crate::ops::encode`]'s; the file and the server [`crate::ops::sink`]'s.
+//! are [`crate::ops::recording::encode`]'s; the file and the server [`crate::ops::recording::sink`]'s.
 //!
 //! Counts, gaps and restarts per topic go into the file's `hrc.recording` metadata; the files
 //! given (the cell, the scenario, the launch file, the processes' configs) are attached to it.
@@ -16,9 +16,11 @@ use msgs::clock::now_ns;
 use msgs::ipc::{Ipc, MAX_BUFFER, Message, Sub};
 use msgs::topics;
 
-use crate::ops::encode::{CameraFrames, RunEncoder, TopicStats, channels, wall_offset_now};
-use crate::ops::scene::SceneModel;
-use crate::ops::sink::{Attachment, LiveSink, McapSink, Sinks};
+use crate::ops::recording::encode::{
+    CameraFrames, RunEncoder, TopicStats, channels, wall_offset_now,
+};
+use crate::ops::recording::scene::SceneModel;
+use crate::ops::recording::sink::{Attachment, LiveSink, McapSink, Sinks};
 
 /// Foxglove's usual WebSocket address: where the live view listens by default.
 pub const DEFAULT_LIVE: &str = "127.0.0.1:8765";
@@ -126,7 +128,7 @@ pub fn free_name(out: &Path) -> PathBuf {
 /// recording matters more than the view.
 pub fn serve_live(
     addr: SocketAddr,
-    chans: &[crate::ops::sink::ChannelSpec],
+    chans: &[crate::ops::recording::sink::ChannelSpec],
     name: &str,
 ) -> Option<LiveSink> {
     match LiveSink::serve(addr, chans, name) {

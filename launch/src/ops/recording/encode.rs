@@ -2,11 +2,11 @@
 //! what it receives over shared memory, `hrc sim --mcap` what the lockstep stages produce, and
 //! both get the same file (and the recorder the same live view).
 //!
-//! Channels: one JSON channel per topic (`/hrc/<topic>`, the [`records`](crate::ops::records),
+//! Channels: one JSON channel per topic (`/hrc/<topic>`, the [`records`](crate::ops::recording::schema),
 //! each with its JSON schema generated from the record type, so Foxglove's plot panel offers the
 //! fields: alpha, transition probabilities, stage stamps, latencies), `/viz/ee`
 //! (`foxglove.PoseInFrame`), `/viz/scene` (`foxglove.SceneUpdate`), `/tf`
-//! (`foxglove.FrameTransforms`, [`crate::ops::scene`]) and `/log` (`foxglove.Log`: every
+//! (`foxglove.FrameTransforms`, [`crate::ops::recording::scene`]) and `/log` (`foxglove.Log`: every
 //! process's log lines).
 //!
 //! Time: a message's `log_time` is when it was taken (the recorder's receipt, the simulation's
@@ -25,9 +25,11 @@ use foxglove::messages as fg;
 use msgs::{Stage, topics};
 use serde::Serialize;
 
-use crate::ops::records::{CommandRec, MarkerRec, ObstacleRec, SetpointRec, StateRec, TruthRec};
-use crate::ops::scene::{FRAME, SceneModel, stamp};
-use crate::ops::sink::{ChannelSpec, Sinks};
+use crate::ops::recording::scene::{FRAME, SceneModel, stamp};
+use crate::ops::recording::schema::{
+    CommandRec, MarkerRec, ObstacleRec, SetpointRec, StateRec, TruthRec,
+};
+use crate::ops::recording::sink::{ChannelSpec, Sinks};
 
 /// Per-topic statistics of a recording.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -187,7 +189,7 @@ pub fn png_grey(width: u32, height: u32, pixels: &[u8]) -> Result<Vec<u8>, png::
 pub fn calibration(t_ns: u64, k: &vision::Intrinsics) -> fg::CameraCalibration {
     fg::CameraCalibration {
         timestamp: stamp(t_ns),
-        frame_id: crate::ops::scene::CAMERA_FRAME.into(),
+        frame_id: crate::ops::recording::scene::CAMERA_FRAME.into(),
         width: k.width,
         height: k.height,
         distortion_model: "plumb_bob".into(),
@@ -277,7 +279,7 @@ impl RunEncoder {
         };
         let img = fg::CompressedImage {
             timestamp: stamp(exposed),
-            frame_id: crate::ops::scene::CAMERA_FRAME.into(),
+            frame_id: crate::ops::recording::scene::CAMERA_FRAME.into(),
             data: data.into(),
             format: "png".into(),
         };
@@ -394,7 +396,7 @@ impl RunEncoder {
             let msg = fg::PoseInFrame {
                 timestamp: stamp(p),
                 frame_id: FRAME.into(),
-                pose: crate::ops::scene::pose(&iso.translation.vector, &iso.rotation),
+                pose: crate::ops::recording::scene::pose(&iso.translation.vector, &iso.rotation),
             };
             self.proto(ch::EE, self.wall(at), p, &msg);
         }

@@ -186,8 +186,8 @@ pub struct LiveSink {
     /// The server holds only a weak reference to its context: it lives here.
     _ctx: Arc<foxglove::Context>,
     channels: Vec<Arc<foxglove::RawChannel>>,
-    /// Where viewers connect: the protocol under both its names ([`crate::ops::ws_front`]).
-    front: Option<crate::ops::ws_front::Front>,
+    /// Where viewers connect: the protocol under both its names ([`crate::ops::recording::live_front`]).
+    front: Option<crate::ops::recording::live_front::Front>,
     server: Option<foxglove::WebSocketServerHandle>,
     addr: std::net::SocketAddr,
 }
@@ -221,7 +221,7 @@ impl LiveSink {
             .start_blocking()
             .context("starting the live view's server")?;
         let backend = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
-        let front = crate::ops::ws_front::Front::start(listener, backend)
+        let front = crate::ops::recording::live_front::Front::start(listener, backend)
             .with_context(|| format!("serving the live view on {addr}"))?;
         let addr = front.addr();
         Ok(Self {

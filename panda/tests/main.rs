@@ -1,0 +1,5 @@
+//! The Panda model against franka-rs's and the capsule distance against sampling. One test binary; each file a module (the allocation test has its own).
+
+mod arm_reference;
+mod common;
+mod franka_reference;
