@@ -204,6 +204,7 @@ impl AvoidanceConfig {
     }
 
     /// Whether `rule` is in force: the master switch and its own.
+    #[inline]
     pub fn on(&self, rule: Rule) -> bool {
         self.enabled
             && match rule {

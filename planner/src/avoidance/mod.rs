@@ -72,6 +72,7 @@ impl Avoidance {
     }
 
     /// Its configuration.
+    #[inline]
     pub fn config(&self) -> &AvoidanceConfig {
         &self.cfg
     }
@@ -97,6 +98,7 @@ impl Avoidance {
     }
 
     /// The command's offset from the deformed curve (A6, A7 and the guards; m).
+    #[inline]
     pub fn offset(&self) -> Vector3<f64> {
         self.evasion.offset
     }
@@ -147,6 +149,7 @@ impl Avoidance {
     /// model's process noise (13 cm at 0.3 s), and an unseen hand's grows without bound; either
     /// would stop the robot and push its path hard for a hand far away. The uncertainty is the
     /// stopping rule's business (the hand's inflated radius, an unseen hand's region).
+    #[inline]
     pub fn covariance(&self, o: &ObstaclePoint) -> Matrix3<f64> {
         let cov = &o.cov;
         if !self.cfg.on(Rule::CovCap) {
@@ -159,6 +162,7 @@ impl Avoidance {
 
     /// Hook on eq. (5)'s direction, A5: a control point ahead of a hand faster than this (m/s)
     /// is pushed across its motion; `None`: away from it, as printed.
+    #[inline]
     pub fn repulsion_across(&self) -> Option<f64> {
         self.cfg
             .on(Rule::Across)
@@ -168,6 +172,7 @@ impl Avoidance {
     /// Hook on eq. (9), A1: `alpha_hat` graded over the states (`advance`: each state's
     /// `a_{j,j+1}` in travel order, `grev` their Greville abscissae) at the robot's progress
     /// `u`; `None` when the rule is off (eq. 9's worst case holds).
+    #[inline]
     pub fn alpha_hat(&self, advance: &[f64], grev: &[f64], u: f64) -> Option<f64> {
         self.cfg.on(Rule::Graded).then(|| {
             graded_speed_scale(
@@ -225,11 +230,13 @@ impl Avoidance {
     }
 
     /// Whether the rules see a hand this step (after [`Self::prepare`]).
+    #[inline]
     pub fn sees_hand(&self) -> bool {
         !self.hand.is_empty()
     }
 
     /// Whether [`Self::command`] needs the path's velocity (its `tangent`).
+    #[inline]
     pub fn wants_tangent(&self, share: f64) -> bool {
         self.cfg.enabled && share > 0.0 && !self.hand.is_empty()
     }
