@@ -288,3 +288,17 @@ pub fn run(common: &SimArgs) -> Result<()> {
     tracing::info!(?r, "simulated cell stopped");
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_config_parses_and_unknown_fields_are_named() {
+        let s: SimCellConfig =
+            toml::from_str(include_str!("../../../launch/config/sim_robot.toml")).unwrap();
+        assert_eq!(s.settle_s, SETTLE_S);
+        let e = toml::from_str::<SimCellConfig>("settle = 1.0").unwrap_err();
+        assert!(e.to_string().contains("settle"), "{e}");
+    }
+}
