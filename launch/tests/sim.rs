@@ -491,8 +491,7 @@ fn a_tool_on_the_flange_is_part_of_the_arm() {
     // A hand resting 7 cm below the path; the robot carries a 0.2 m tool pointing down.
     let (plain, dir) = scenario("26_rest_7cm_below.toml");
     let mut tooled = plain.clone();
-    tooled.cell.robot.tool_length_m = 0.2;
-    tooled.cell.robot.tool_radius_m = 0.04;
+    tooled.cell.robot = nodes::cell::RobotCell::custom(0.2, 0.04);
     tooled.validate().unwrap();
     let opts = SimOptions {
         trace_every: 1,

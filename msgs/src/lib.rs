@@ -132,10 +132,35 @@ pub mod track_status {
 /// Most predictions an estimate carries.
 pub const MAX_PREDICTIONS: usize = 8;
 
-/// The hand estimate in the robot base frame with multistep predictions (`docs/design.md` §4).
+/// Most capsules of the person an estimate carries.
+pub const MAX_BODY_CAPSULES: usize = 12;
+
+/// One capsule of the person (`docs/design.md` §11): the segment `a`–`b` with a radius, the
+/// body part it encloses and its velocity.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("hrc::ObstacleEstimate/v1")]
+#[type_name("hrc::BodyCapsule/v1")]
+pub struct BodyCapsule {
+    /// One end (m, base frame).
+    pub a: [f64; 3],
+    /// The other end (m).
+    pub b: [f64; 3],
+    /// Velocity of its points (m/s).
+    pub velocity: [f64; 3],
+    /// Radius (m).
+    pub radius: f64,
+    /// Body part code (`body::Part`: 0 right hand, 1 right forearm, 2 right upper arm, 3 left
+    /// hand, 4 left forearm, 5 left upper arm, 6 torso, 7 head).
+    pub part: u32,
+    /// Reserved (0).
+    pub reserved: u32,
+}
+
+/// The person's estimate in the robot base frame (`docs/design.md` §4, §11): the tracked hand
+/// with multistep predictions, and the person's capsules (measured or inferred around it).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("hrc::ObstacleEstimate/v2")]
 pub struct ObstacleEstimate {
     /// Header (inherits the observation's stamps when an observation caused it).
     pub header: Header,
@@ -159,6 +184,13 @@ pub struct ObstacleEstimate {
     pub n_predictions: u32,
     /// One of [`track_status`].
     pub status: u32,
+    /// Number of valid capsules in `capsules`.
+    pub n_capsules: u32,
+    /// Reserved (0).
+    pub reserved: u32,
+    /// The person's capsules (count `n_capsules`; none when perception has no operator model
+    /// or no track).
+    pub capsules: [BodyCapsule; MAX_BODY_CAPSULES],
 }
 
 impl ObstacleEstimate {
@@ -306,10 +338,13 @@ pub struct RobotState {
     pub error: u32,
 }
 
+/// Body points of the simulated person in [`GroundTruth::body`].
+pub const BODY_POINTS: usize = 9;
+
 /// Ground truth of the simulated cell (simulation only).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("hrc::GroundTruth/v2")]
+#[type_name("hrc::GroundTruth/v3")]
 pub struct GroundTruth {
     /// Header.
     pub header: Header,
@@ -327,8 +362,13 @@ pub struct GroundTruth {
     pub hand_done: u32,
     /// 1 once every pass is done and the robot settled on the goal.
     pub finished: u32,
-    /// Reserved (0).
-    pub reserved: u32,
+    /// 1 when `body` holds the person (with the hand).
+    pub body_present: u32,
+    /// The simulated person's body points (m; `body::Point` order: pelvis, neck, head, right
+    /// shoulder, elbow, wrist, left shoulder, elbow, wrist).
+    pub body: [[f64; 3]; BODY_POINTS],
+    /// The person's hands' length, wrist to fingertips (m).
+    pub hand_length_m: f64,
 }
 
 /// Bytes of a log line's text ([`LogLine::text`]); longer lines are cut at a character boundary.

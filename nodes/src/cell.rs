@@ -9,6 +9,7 @@
 //! | `[camera]` | the camera's calibration and its marker (the frame path) | [`CameraCalibration`] |
 //! | `[robot]` | the tool on the flange | [`RobotCell`] |
 //! | `[workspace]` | the one box the commanded flange stays in (planner and bridge) | [`panda::Workspace`] |
+//! | `[operator]` | where the person stands, and the body inferred around the hand's marker | [`body::infer::Operator`] |
 //!
 //! A scenario of the simulator is a cell plus a simulated world (`sim_robot::scenario`); the
 //! processes of the control PC read only this. Every table but `[task]` has defaults; unknown
@@ -51,6 +52,9 @@ pub struct CellConfig {
     /// The workspace box.
     #[serde(default)]
     pub workspace: panda::Workspace,
+    /// Where the operator stands and how their body is inferred around the hand's marker.
+    #[serde(default)]
+    pub operator: body::infer::Operator,
 }
 
 /// `[camera]`: the camera's calibration (`docs/calibration.md`) and the marker it looks for.
@@ -80,38 +84,91 @@ impl CameraCalibration {
     }
 }
 
-/// `[robot]`: what the cell's Panda carries on its flange.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RobotCell {
-    /// Tool length beyond the flange along its z axis (m; 0: no tool).
-    pub tool_length_m: f64,
-    /// Tool radius (m).
-    pub tool_radius_m: f64,
+/// The tool on the flange (`[robot] tool`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ToolKind {
+    /// The Franka Hand ([`panda::arm::FRANKA_HAND`]: 0.107 m beyond the flange, 0.10 m radius).
+    #[default]
+    FrankaHand,
+    /// Nothing on the flange.
+    None,
+    /// A tool of `tool_length_m` and `tool_radius_m`.
+    Custom,
 }
 
-impl Default for RobotCell {
-    fn default() -> Self {
-        let t = panda::arm::Tool::default();
-        Self {
-            tool_length_m: t.length_m,
-            tool_radius_m: t.radius_m,
-        }
-    }
+/// `[robot]`: what the cell's Panda carries on its flange. The tool is a capsule along the
+/// flange's z axis in every whole-arm rule, the monitor, the metrics and the scene; the task's
+/// point stays the flange.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotCell {
+    /// `"franka-hand"` (the default), `"none"` or `"custom"`.
+    pub tool: ToolKind,
+    /// A custom tool's length beyond the flange (m; only with `tool = "custom"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tool_length_m: Option<f64>,
+    /// A custom tool's radius (m; only with `tool = "custom"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tool_radius_m: Option<f64>,
 }
 
 impl RobotCell {
-    /// The tool.
+    /// A custom tool.
+    pub fn custom(length_m: f64, radius_m: f64) -> Self {
+        Self {
+            tool: ToolKind::Custom,
+            tool_length_m: Some(length_m),
+            tool_radius_m: Some(radius_m),
+        }
+    }
+
+    /// The tool (a custom one without both numbers: an invalid one, refused by
+    /// [`Self::validate`]).
     pub fn tool(&self) -> panda::arm::Tool {
-        panda::arm::Tool {
-            length_m: self.tool_length_m,
-            radius_m: self.tool_radius_m,
+        match self.tool {
+            ToolKind::FrankaHand => panda::arm::FRANKA_HAND,
+            ToolKind::None => panda::arm::Tool::default(),
+            ToolKind::Custom => panda::arm::Tool {
+                length_m: self.tool_length_m.unwrap_or(f64::NAN),
+                radius_m: self.tool_radius_m.unwrap_or(f64::NAN),
+            },
         }
     }
 
     /// The arm model with the tool.
     pub fn arm(&self) -> panda::arm::ArmModel {
         panda::arm::ArmModel::with(self.tool())
+    }
+
+    /// Check the tool; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        match self.tool {
+            ToolKind::Custom => {
+                for (k, v) in [
+                    ("tool_length_m", self.tool_length_m),
+                    ("tool_radius_m", self.tool_radius_m),
+                ] {
+                    if v.is_none() {
+                        return Err(format!("robot.{k} is required with tool = \"custom\""));
+                    }
+                }
+            }
+            _ => {
+                for (k, v) in [
+                    ("tool_length_m", self.tool_length_m),
+                    ("tool_radius_m", self.tool_radius_m),
+                ] {
+                    if v.is_some() {
+                        return Err(format!(
+                            "robot.{k} is only for tool = \"custom\" (the tool is {:?})",
+                            self.tool
+                        ));
+                    }
+                }
+            }
+        }
+        self.arm().validate()
     }
 }
 
@@ -160,9 +217,19 @@ impl CellConfig {
             anyhow::anyhow!("{}", e.to_string().replace("field `", "field `perception."))
         })?;
         self.camera.validate().map_err(anyhow::Error::msg)?;
-        self.robot.arm().validate().map_err(anyhow::Error::msg)?;
+        self.robot.validate().map_err(anyhow::Error::msg)?;
+        self.operator.validate().map_err(anyhow::Error::msg)?;
         self.workspace.validate().map_err(anyhow::Error::msg)?;
         Ok(())
+    }
+
+    /// The cell's tracker: its `[perception]` settings, inferring the person's body from the
+    /// `[operator]` station (unless `infer_body = false`). The perception process and the
+    /// lockstep simulation both build it here.
+    pub fn tracker(&self) -> Result<perception::Tracker> {
+        let mut t = perception::Tracker::new(self.perception.clone())?;
+        t.set_operator(self.operator.infer_body.then_some(self.operator));
+        Ok(t)
     }
 
     /// Nominal task time: passes × pass time (s).
@@ -205,7 +272,7 @@ mod tests {
                 "pass_time_s",
             ),
             (
-                format!("{base}\n[robot]\ntool_length_m = 0.9\n"),
+                format!("{base}\n[robot]\ntool = \"custom\"\ntool_length_m = 0.9\ntool_radius_m = 0.05\n"),
                 "robot.tool_length_m",
             ),
             (format!("{base}\n[planner]\nxi = 2\n"), "planner.xi"),

@@ -112,7 +112,7 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
     let input = cfg.input;
     let ipc = Ipc::new("perception", &common.prefix)?;
     let mut track = Track {
-        tracker: Tracker::new(cell.perception.clone())?,
+        tracker: cell.tracker()?,
         out: ipc.publisher(topics::OBSTACLE)?,
         period_s: cfg.period_s,
         last_pub: 0,

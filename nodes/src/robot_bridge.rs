@@ -152,11 +152,18 @@ pub fn setpoint_in(sp: &msgs::Setpoint) -> SetpointIn {
     }
 }
 
-/// The estimate message as the bridge stage's input (the hand only while it is tracked).
+/// The estimate message as the bridge stage's input (the hand and the body around it only
+/// while it is tracked).
 pub fn obstacle_in(e: &msgs::ObstacleEstimate) -> ObstacleIn {
+    let tracked = e.tracks_hand();
     ObstacleIn {
         stamp: e.time_s,
-        hand: e.tracks_hand().then(|| Vector3::from(e.mean)),
+        hand: tracked.then(|| Vector3::from(e.mean)),
+        body: if tracked {
+            crate::wire::body_from_msg(e)
+        } else {
+            body::Body::EMPTY
+        },
     }
 }
 

@@ -32,7 +32,43 @@ pub fn estimate_to_msg(e: &ObstacleEstimate) -> msgs::ObstacleEstimate {
         m.pred_cov[i].copy_from_slice(p.cov.transpose().as_slice());
     }
     m.n_predictions = n as u32;
+    let caps = e.body.capsules();
+    let n = caps.len().min(msgs::MAX_BODY_CAPSULES);
+    for (slot, c) in m.capsules.iter_mut().zip(&caps[..n]) {
+        *slot = msgs::BodyCapsule {
+            a: c.a.into(),
+            b: c.b.into(),
+            velocity: c.velocity.into(),
+            radius: c.radius,
+            part: c.part.code(),
+            reserved: 0,
+        };
+    }
+    m.n_capsules = n as u32;
     m
+}
+
+/// The person's capsules of a payload: the valid ones (a known part, finite numbers, a
+/// non-negative radius); a corrupt capsule is dropped, never passed on.
+pub fn body_from_msg(m: &msgs::ObstacleEstimate) -> body::Body {
+    let mut b = body::Body::EMPTY;
+    let n = (m.n_capsules as usize).min(msgs::MAX_BODY_CAPSULES);
+    for c in &m.capsules[..n] {
+        let Some(part) = body::Part::from_code(c.part) else {
+            continue;
+        };
+        let cap = body::Capsule {
+            a: Vector3::from(c.a),
+            b: Vector3::from(c.b),
+            radius: c.radius,
+            velocity: Vector3::from(c.velocity),
+            part,
+        };
+        if cap.is_finite() && cap.radius >= 0.0 {
+            b.push(cap);
+        }
+    }
+    b
 }
 
 /// A payload as the tracker's estimate type (what the planner stage takes).
@@ -51,6 +87,7 @@ pub fn estimate_from_msg(m: &msgs::ObstacleEstimate) -> ObstacleEstimate {
         velocity: Vector3::zeros(),
         predictions: [empty; perception::tracker::MAX_HORIZONS],
         n_predictions: 0,
+        body: body_from_msg(m),
     };
     e.status = match m.status {
         track_status::VALID => TrackStatus::Valid,

@@ -28,6 +28,13 @@ pub const FLANGE_CAPSULE: usize = 4;
 /// default of the planner's, the monitor's and the metrics' whole-arm distance.
 pub const HAND_RADIUS_M: f64 = 0.04;
 
+/// The Franka Hand as a capsule beyond the flange: 0.107 m to the fingertips' plane along the
+/// flange's z axis, 0.10 m radius (the housing is about 0.20 m wide).
+pub const FRANKA_HAND: Tool = Tool {
+    length_m: 0.107,
+    radius_m: 0.10,
+};
+
 /// Where a capsule's end sits: the base frame's origin, a joint frame's origin, the flange, or
 /// the tool's tip.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -253,20 +260,17 @@ pub struct ArmPoint {
     pub gap: f64,
 }
 
-/// The point of segment `a`–`b` nearest to `p`, and its parameter `s ∈ [0, 1]` from `a`.
-pub fn closest_on_segment(
-    p: &Vector3<f64>,
-    a: &Vector3<f64>,
-    b: &Vector3<f64>,
-) -> (f64, Vector3<f64>) {
-    let ab = b - a;
-    let l2 = ab.norm_squared();
-    let s = if l2 > 0.0 {
-        ((p - a).dot(&ab) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (s, a + ab * s)
+pub use body::geometry::closest_on_segment;
+
+/// The arm's closest point to a body capsule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CapsuleContact {
+    /// The arm's side (its `normal` points from the arm towards the body).
+    pub arm: ArmPoint,
+    /// The closest point of the body capsule's axis (m).
+    pub body_point: Vector3<f64>,
+    /// Where on the body capsule's axis, from its end `a` (0) to `b` (1).
+    pub body_s: f64,
 }
 
 impl ArmPose {
@@ -297,6 +301,35 @@ impl ArmPose {
             surface_point: x + normal * self.radius[link],
             normal,
             gap: g - radius,
+        }
+    }
+
+    /// The arm's closest point to a body capsule (surface to surface: the gap is less both
+    /// radii).
+    pub fn closest_capsule(&self, c: &body::Capsule) -> CapsuleContact {
+        let mut best = (f64::INFINITY, 0, 0.0, 0.0, Vector3::zeros(), Vector3::zeros());
+        for (k, (a, b)) in self.segments.iter().enumerate() {
+            let (s, t, x, y) = body::geometry::closest_segments(a, b, &c.a, &c.b);
+            let g = (y - x).norm() - self.radius[k];
+            if g < best.0 {
+                best = (g, k, s, t, x, y);
+            }
+        }
+        let (g, link, s, t, x, y) = best;
+        let e = y - x;
+        let d = e.norm();
+        let normal = if d > 1e-12 { e / d } else { Vector3::z() };
+        CapsuleContact {
+            arm: ArmPoint {
+                link,
+                s,
+                axis_point: x,
+                surface_point: x + normal * self.radius[link],
+                normal,
+                gap: g - c.radius,
+            },
+            body_point: y,
+            body_s: t,
         }
     }
 

@@ -254,6 +254,9 @@ pub struct ObstacleEstimate {
     pub predictions: [Prediction; MAX_HORIZONS],
     /// Number of predictions.
     pub n_predictions: usize,
+    /// The person's capsules around the hand (empty without an operator model or a track;
+    /// `docs/design.md` §11).
+    pub body: body::Body,
 }
 
 impl ObstacleEstimate {
@@ -370,6 +373,7 @@ pub struct Tracker {
     last_rejected: Option<(f64, Vector3<f64>)>,
     last_now: f64,
     counters: Counters,
+    operator: Option<body::infer::Operator>,
 }
 
 impl Tracker {
@@ -391,6 +395,7 @@ impl Tracker {
             last_rejected: None,
             last_now: f64::NEG_INFINITY,
             counters: Counters::default(),
+            operator: None,
             cfg,
         })
     }
@@ -602,6 +607,7 @@ impl Tracker {
             velocity: Vector3::zeros(),
             predictions: [empty; MAX_HORIZONS],
             n_predictions: 0,
+            body: body::Body::EMPTY,
         };
         let Some(f) = &self.filter else {
             return Ok(out);
@@ -631,7 +637,18 @@ impl Tracker {
             };
         }
         out.n_predictions = self.cfg.horizons_s.len();
+        if let Some(op) = &self.operator
+            && out.status != TrackStatus::Lost
+        {
+            out.body = op.infer(&out.mean, &out.velocity, 0.0);
+        }
         Ok(out)
+    }
+
+    /// Infer the person's body around the hand from `operator` (the cell's station); `None`:
+    /// the estimate carries the hand alone.
+    pub fn set_operator(&mut self, operator: Option<body::infer::Operator>) {
+        self.operator = operator;
     }
 }
 

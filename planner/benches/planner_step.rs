@@ -40,6 +40,7 @@ fn obstacles(k: usize) -> Vec<ObstaclePoint> {
             velocity: Vector3::new(0.2, 0.4, 0.0),
             horizon_s: 0.05 * j as f64,
             age_s: 0.04,
+            capsule: None,
         })
         .collect()
 }

@@ -15,7 +15,7 @@
 //! | `filter_advance_prob` | – | 0.05 | progress probability per step of the forward filter |
 //! | `alpha_stop_below` | – | 0.01 | `alpha_hat` below this is a full stop (`alpha_hat = 0`) |
 //! | `alpha_fall_per_s`, `alpha_rise_per_s` | 1/s | 50, 2 | rate limits on `alpha` |
-//! | `max_obstacle_points` | – | 16 | capacity for obstacle points per step |
+//! | `max_obstacle_points` | – | 32 | capacity for obstacle points per step (the hand's and its predictions, and the body's capsules) |
 //!
 //! The table lists the paper preset ([`PlannerConfig::paper`]). The shipped
 //! [`PlannerConfig::default`] derives `gamma`, the GMM deviations, `chi` and the dynamics from
@@ -118,7 +118,7 @@ impl PlannerConfig {
             alpha_stop_below: 0.01,
             alpha_fall_per_s: 50.0,
             alpha_rise_per_s: 2.0,
-            max_obstacle_points: 16,
+            max_obstacle_points: 32,
             physical: None,
             avoidance: AvoidanceConfig::off(),
         }

@@ -35,7 +35,7 @@ pub mod xi;
 
 pub use avoidance::AvoidanceConfig;
 pub use config::{PlannerConfig, StateSource};
-pub use planner::{ObstaclePoint, Planner, RobotInput, Setpoint};
+pub use planner::{BodySegment, ObstaclePoint, Planner, RobotInput, Setpoint};
 pub use task::TaskConfig;
 
 /// Everything that can go wrong in the planner.

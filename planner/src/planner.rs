@@ -50,6 +50,19 @@ pub struct ObstaclePoint {
     pub horizon_s: f64,
     /// How long ago the hand was last measured (s): an unseen hand may have moved since.
     pub age_s: f64,
+    /// A capsule of the person's body from `mean` to its other end (`docs/design.md` §11),
+    /// seen by the avoidance rules (A3, A4, A8–A10) and not by the paper's equations (5) and
+    /// (8), which keep the hand's Gaussian; `None`: the hand's point.
+    pub capsule: Option<BodySegment>,
+}
+
+/// The rest of a body capsule: its other end and its radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodySegment {
+    /// The other end (m).
+    pub end: Vector3<f64>,
+    /// The part's radius (m).
+    pub radius: f64,
 }
 
 impl ObstaclePoint {
@@ -61,6 +74,7 @@ impl ObstaclePoint {
             velocity: Vector3::zeros(),
             horizon_s: 0.0,
             age_s: 0.0,
+            capsule: None,
         }
     }
 }
@@ -281,6 +295,9 @@ impl Planner {
                 .chain(o.velocity.iter())
                 .chain([&o.horizon_s, &o.age_s])
                 .all(|v| v.is_finite())
+                || o.capsule.is_some_and(|c| {
+                    !(c.end.iter().all(|v| v.is_finite()) && c.radius.is_finite() && c.radius >= 0.0)
+                })
                 || o.horizon_s < 0.0
                 || o.age_s < 0.0
             {
@@ -409,7 +426,7 @@ impl Planner {
     fn repel(&mut self, obstacles: &[ObstaclePoint]) {
         let hand = self.hand_cov();
         self.sources.clear();
-        for o in obstacles {
+        for o in obstacles.iter().filter(|o| o.capsule.is_none()) {
             let cov = self.avoidance.covariance(o); // hook: A2
             // PSD plus the hand extent is SPD; with a zero extent and a singular estimate fall
             // back to a 1 mm deviation rather than dividing by zero.
@@ -479,7 +496,7 @@ impl Planner {
         let n = self.nominal.len();
         self.ahead.clear();
         let mut behind = 0u32;
-        for o in obstacles {
+        for o in obstacles.iter().filter(|o| o.capsule.is_none()) {
             if self.project_progress(&o.mean) < u_robot {
                 behind += 1;
             } else {

@@ -53,6 +53,7 @@ fn exercise(cfg: PlannerConfig) {
             velocity: Vector3::new(0.0, 0.4, 0.0),
             horizon_s: 0.05 * k as f64,
             age_s: if (7000..7500).contains(&i) { 0.3 } else { 0.04 },
+            capsule: None,
         }
     };
     let mut obstacles = [point(0, 0), point(1, 0), point(2, 0), point(3, 0)];

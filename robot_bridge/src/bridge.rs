@@ -136,6 +136,9 @@ pub struct ObstacleIn {
     pub stamp: f64,
     /// Hand position if a hand is tracked (m).
     pub hand: Option<Vector3<f64>>,
+    /// The person's capsules around it (`docs/design.md` §11); empty: the hand's sphere
+    /// (`ssm.hand_radius_m`) alone.
+    pub body: body::Body,
 }
 
 /// Why the bridge is not tracking.
@@ -257,17 +260,17 @@ impl Bridge {
     /// closest point's speed from the commanded velocity through the joint map, or the
     /// commanded velocity itself when there is no map, `joint_aware = false`), or without
     /// joints for the commanded point with the flange's capsule.
-    fn monitor(&self, hand: Option<&Vector3<f64>>, arm: Option<&ArmPose>) -> Option<SsmVerdict> {
-        let h = hand.filter(|_| self.cfg.ssm.enabled)?;
+    fn monitor(&self, person: Option<&body::Body>, arm: Option<&ArmPose>) -> Option<SsmVerdict> {
+        let b = person.filter(|_| self.cfg.ssm.enabled)?;
         let (p, v) = (&self.motion.p, &self.motion.v);
         Some(match arm {
             Some(a) => {
                 let dq = self.joints.as_ref().map(|m| m.joint_rates(v));
-                self.cfg.ssm.evaluate_arm(h, a, dq.as_ref(), v)
+                self.cfg.ssm.evaluate_body_arm(b, a, dq.as_ref(), v)
             }
             None => {
-                let r = ArmModel::with(self.cfg.tool).flange_radius();
-                self.cfg.ssm.evaluate_sphere(h, p, v, r)
+                let model = ArmModel::with(self.cfg.tool);
+                self.cfg.ssm.evaluate_body_robot(b, &model, None, None, p, v)
             }
         })
     }
@@ -278,14 +281,22 @@ impl Bridge {
     /// the arm's nearest point towards it. The command's component along it is braked away.
     fn no_approach(
         &self,
-        hand: Option<&Vector3<f64>>,
+        person: Option<&body::Body>,
         arm: Option<&ArmPose>,
     ) -> Option<Vector3<f64>> {
-        let h = hand?;
+        let b = person?;
+        let hand_r = self.cfg.ssm.hand_radius_m;
         if let (Some(arm), Some(map)) = (arm, self.joints.as_ref()) {
-            let hand_r = self.cfg.ssm.hand_radius_m;
-            let c = arm.closest(h, hand_r);
-            if c.gap >= self.cfg.guard_m - hand_r - arm.radius[FLANGE_CAPSULE] {
+            // The body capsule nearest the arm (surface to surface).
+            let (gap, c) = b
+                .capsules()
+                .iter()
+                .map(|c| {
+                    let k = arm.closest_capsule(c).arm;
+                    (k.gap, k)
+                })
+                .min_by(|x, y| x.0.total_cmp(&y.0))?;
+            if gap >= self.cfg.guard_m - hand_r - arm.radius[FLANGE_CAPSULE] {
                 return None;
             }
             // n · v_closest is linear in the flange velocity: its gradient, axis by axis.
@@ -296,8 +307,19 @@ impl Bridge {
             });
             return (g.norm() > 1e-9).then(|| g.normalize());
         }
-        let e = h - self.motion.p;
-        (e.norm() > 1e-9 && e.norm() < self.cfg.guard_m).then(|| e.normalize())
+        // The flange alone: the nearest capsule's axis, less how much wider than the hand's
+        // sphere the part is.
+        let (d, e) = b
+            .capsules()
+            .iter()
+            .map(|c| {
+                let (_, x) = body::geometry::closest_on_segment(&self.motion.p, &c.a, &c.b);
+                let e = x - self.motion.p;
+                (e.norm() - (c.radius - hand_r).max(0.0), e)
+            })
+            .min_by(|x, y| x.0.total_cmp(&y.0))?;
+        (e.norm() > 1e-9 && d < self.cfg.guard_m).then(|| e.normalize())
+
     }
 
     fn accept(&mut self, sp: &SetpointIn) {
@@ -364,13 +386,18 @@ impl Bridge {
         let hand = obstacle
             .and_then(|o| o.hand)
             .filter(|h| h.iter().all(|v| v.is_finite()));
+        // The person: the body around a tracked hand, or the hand's sphere alone.
+        let person = hand.map(|h| match obstacle.map(|o| &o.body) {
+            Some(b) if !b.is_empty() && b.capsules().iter().all(|c| c.is_finite()) => *b,
+            _ => self.cfg.ssm.hand_body(&h),
+        });
         let arm = hand
             .and(joints)
             .filter(|q| q.iter().all(|v| v.is_finite()))
             .map(|q| {
                 ArmModel::with(self.cfg.tool).place(&panda::kinematics::Joints::from_row_slice(q))
             });
-        let ssm = self.monitor(hand.as_ref(), arm.as_ref());
+        let ssm = self.monitor(person.as_ref(), arm.as_ref());
         let mode = if stale_sp {
             Mode::StaleSetpoint
         } else if stale_obs {
@@ -394,7 +421,7 @@ impl Bridge {
             _ => Target::Stop,
         };
         let scale = ssm.map_or(1.0, |v| v.speed_scale);
-        let no_approach = self.no_approach(hand.as_ref(), arm.as_ref());
+        let no_approach = self.no_approach(person.as_ref(), arm.as_ref());
         if no_approach.is_some() {
             self.counters.guarded += 1;
         }

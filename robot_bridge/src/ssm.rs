@@ -16,6 +16,7 @@
 //! The Panda's stopping time is not published: `stopping_time_s` is an explicit parameter
 //! (default 0.3 s: stopping the task's 0.28 m/s at the bridge's 1 m/s² takes 0.28 s).
 
+use body::Body;
 use nalgebra::Vector3;
 use panda::arm::ArmPose;
 use panda::kinematics::Joints;
@@ -142,16 +143,64 @@ impl SsmConfig {
         dq: Option<&Joints>,
         v_flange: &Vector3<f64>,
     ) -> SsmVerdict {
-        let c = arm.closest(hand, self.hand_radius_m);
-        let v = dq.map_or(*v_flange, |dq| {
-            arm.point_velocity(c.link, &c.surface_point, dq)
-        });
-        let towards = if c.gap > 0.0 {
-            v.dot(&c.normal).max(0.0)
-        } else {
-            v.norm()
-        };
-        self.verdict(c.gap.max(0.0), towards)
+        self.evaluate_body_arm(&self.hand_body(hand), arm, dq, v_flange)
+    }
+
+    /// The hand's sphere as a body.
+    pub fn hand_body(&self, hand: &Vector3<f64>) -> Body {
+        let mut b = Body::EMPTY;
+        b.push(body::Capsule::new(
+            body::Part::RightHand,
+            *hand,
+            *hand,
+            self.hand_radius_m,
+        ));
+        b
+    }
+
+    /// Evaluate for a person's `body` and the whole arm (`docs/design.md` §11): for every
+    /// capsule the gap to the arm's capsules and the speed of the arm's closest point towards
+    /// it; the most restrictive verdict.
+    pub fn evaluate_body_arm(
+        &self,
+        body: &Body,
+        arm: &ArmPose,
+        dq: Option<&Joints>,
+        v_flange: &Vector3<f64>,
+    ) -> SsmVerdict {
+        self.worst(body, |c| {
+            let k = arm.closest_capsule(c).arm;
+            let v = dq.map_or(*v_flange, |dq| {
+                arm.point_velocity(k.link, &k.surface_point, dq)
+            });
+            let towards = if k.gap > 0.0 {
+                v.dot(&k.normal).max(0.0)
+            } else {
+                v.norm()
+            };
+            self.verdict(k.gap.max(0.0), towards)
+        })
+    }
+
+    /// The most restrictive of `each` over the body's capsules (free without a capsule).
+    fn worst(&self, body: &Body, each: impl Fn(&body::Capsule) -> SsmVerdict) -> SsmVerdict {
+        let mut out: Option<SsmVerdict> = None;
+        for c in body.capsules() {
+            let v = each(c);
+            let worse = out.is_none_or(|o| {
+                (v.speed_scale, v.separation - v.protective_separation)
+                    < (o.speed_scale, o.separation - o.protective_separation)
+            });
+            if worse {
+                out = Some(v);
+            }
+        }
+        out.unwrap_or(SsmVerdict {
+            separation: f64::INFINITY,
+            protective_separation: 0.0,
+            speed_scale: 1.0,
+            protective_stop: false,
+        })
     }
 
     /// Evaluate for a hand at `hand` and the robot (`model`, with its tool): the whole arm at
@@ -167,6 +216,19 @@ impl SsmConfig {
         p: &Vector3<f64>,
         v: &Vector3<f64>,
     ) -> SsmVerdict {
+        self.evaluate_body_robot(&self.hand_body(hand), model, q, dq, p, v)
+    }
+
+    /// [`Self::evaluate_robot`] for a person's `body`.
+    pub fn evaluate_body_robot(
+        &self,
+        body: &Body,
+        model: &panda::arm::ArmModel,
+        q: Option<&[f64; 7]>,
+        dq: Option<&Joints>,
+        p: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> SsmVerdict {
         match q.filter(|q| q.iter().all(|x| x.is_finite())) {
             Some(q) => {
                 let q = Joints::from_row_slice(q);
@@ -175,9 +237,19 @@ impl SsmConfig {
                     panda::kinematics::elbow_held_map(&j)
                         .map(|m| panda::kinematics::elbow_held_rates(&m, v))
                 });
-                self.evaluate_arm(hand, &model.place(&q), rates.as_ref(), v)
+                self.evaluate_body_arm(body, &model.place(&q), rates.as_ref(), v)
             }
-            None => self.evaluate_sphere(hand, p, v, model.flange_radius()),
+            None => self.worst(body, |c| {
+                let (_, x) = body::geometry::closest_on_segment(p, &c.a, &c.b);
+                let e = x - p;
+                let d = e.norm();
+                let towards = if d > 1e-9 {
+                    v.dot(&(e / d)).max(0.0)
+                } else {
+                    v.norm()
+                };
+                self.verdict((d - c.radius - model.flange_radius()).max(0.0), towards)
+            }),
         }
     }
 

@@ -24,6 +24,7 @@ pub mod judge;
 pub mod lockstep;
 pub mod metrics;
 pub mod operator;
+pub mod person;
 pub mod processes;
 pub mod rng;
 pub mod scenario;

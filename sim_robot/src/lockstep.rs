@@ -96,6 +96,10 @@ pub struct TraceRow {
     pub q: [f64; 7],
     /// The true hand's gap to the arm (m) and the capsule nearest it, if a hand is in the cell.
     pub arm: Option<(f64, usize)>,
+    /// The true body's gap to the arm (m), the body part and the robot capsule of it.
+    pub body: Option<(f64, body::Part, usize)>,
+    /// The perceived body's gap to the arm (m), if perception places one.
+    pub est_body_gap: Option<f64>,
 }
 
 /// Result of a run.
@@ -227,7 +231,7 @@ impl<'a> Engine<'a> {
         let camera = SimCamera::with_source(sc.sim_camera, &sc.vision(), seed)
             .map_err(anyhow::Error::msg)
             .context("camera")?;
-        let tracker = Tracker::new(sc.cell.perception.clone())?;
+        let tracker = sc.cell.tracker()?;
         let planner = nodes::planner::planner_for(&sc.cell, opts.xi)?;
         // The robot starts at rest on the task's first point (flange pointing down, as in the
         // ready pose), the joints found by inverse kinematics from the ready pose.
@@ -281,6 +285,7 @@ impl<'a> Engine<'a> {
             ticks = k + 1;
             let t = k as f64 * dt;
             let hand_now = self.hand.at(t);
+            let person = hand_now.map(|h| sc.skeleton(&h));
             let now = virtual_ns(t);
             let hand = &self.hand;
             while let Some(d) = self.camera.poll(t, |tc| hand.at(tc)) {
@@ -356,6 +361,7 @@ impl<'a> Engine<'a> {
                     hand_now,
                     &ee,
                     &q,
+                    person.as_ref(),
                     hand_window.is_none_or(|w| t > w.1),
                     finish.settled(t),
                 );
@@ -370,9 +376,17 @@ impl<'a> Engine<'a> {
                     now,
                 );
             }
-            metrics.tick(t, &ee, Some(&c.measured.q), hand_now.as_ref());
+            metrics.tick(
+                t,
+                &ee,
+                Some(&c.measured.q),
+                hand_now.as_ref(),
+                person.map(|p| p.body(0.0)).as_ref(),
+            );
             if opts.trace_every > 0 && k % opts.trace_every == 0 {
                 let last = self.stage.planner.last();
+                let placed =
+                    arm_model.place(&panda::kinematics::Joints::from_row_slice(&c.measured.q));
                 trace.push(TraceRow {
                     t,
                     ee,
@@ -390,10 +404,24 @@ impl<'a> Engine<'a> {
                     mode: c.out.mode,
                     q: c.measured.q,
                     arm: hand_now.map(|h| {
-                        let a = arm_model
-                            .place(&panda::kinematics::Joints::from_row_slice(&c.measured.q));
-                        let p = a.closest(&h, HAND_RADIUS_M);
+                        let p = placed.closest(&h, HAND_RADIUS_M);
                         (p.gap, p.link)
+                    }),
+                    body: person.map(|s| {
+                        let b = s.body(0.0);
+                        b.capsules()
+                            .iter()
+                            .map(|c| (placed.closest_capsule(c).arm, c.part))
+                            .map(|(k, p)| (k.gap, p, k.link))
+                            .min_by(|x, y| x.0.total_cmp(&y.0))
+                            .expect("a body has capsules")
+                    }),
+                    est_body_gap: last_est.and_then(|e| {
+                        e.body
+                            .capsules()
+                            .iter()
+                            .map(|c| placed.closest_capsule(c).arm.gap)
+                            .min_by(|x, y| x.total_cmp(y))
                     }),
                 });
             }

@@ -1,7 +1,14 @@
-//! The paper's Table 1 metrics, with our definitions (`docs/design.md` §7), for the whole arm
-//! (the headline) and for the flange alone (the paper's).
+//! The paper's Table 1 metrics, with our definitions (`docs/design.md` §7, §11), for the whole
+//! body against the whole arm (the headline), for the tracked hand's sphere against the whole
+//! arm (`hand`) and for the flange alone (`flange`, the paper's).
 //!
-//! * `rho`: share of encounters in which the hand stayed at or beyond the safety distance. An
+//! * The body (headline): the gap between every capsule of the person (`body::Skeleton::body`:
+//!   hands, forearms, upper arms, torso, head) and every capsule of the arm with its tool,
+//!   engagement 0.20 m, contact at a gap ≤ 0. `rho` is the share of encounters without contact,
+//!   `contacts` the others, with the body part and robot capsule of each (`contact`);
+//!   `robot_caused` counts encounters in which the robot's closest material point moved
+//!   towards the person faster than 0.05 m/s within 0.02 m of them.
+//! * `rho` of `hand` and `flange`: share of encounters in which the hand stayed at or beyond the safety distance. An
 //!   encounter starts when the distance first drops below the engagement distance and ends
 //!   when it rises above it plus a 0.05 m hysteresis. For the flange the distance is the
 //!   paper's, hand (marker) to flange, with 0.30 m and 0.10 m. For the whole arm it is the gap
@@ -23,6 +30,9 @@
 //! * `min_distance_m`, `completed`, `task_time_s`, `nominal_task_time_s`, `limit_violations`
 //!   (commanded stream beyond the Panda's Cartesian limits, or an error from the robot).
 
+use std::collections::BTreeMap;
+
+use body::Body;
 use nalgebra::Vector3;
 use panda::arm::{ArmModel, ArmPose};
 use panda::kinematics::Joints;
@@ -46,6 +56,9 @@ pub const ARM_SAFETY_M: f64 = 0.0;
 /// Inside the safety distance, an EE approaching the hand faster than this makes the encounter
 /// robot-caused (m/s).
 pub const ROBOT_CAUSED_MPS: f64 = 0.05;
+/// On the body: the robot's closest point approaching faster than [`ROBOT_CAUSED_MPS`] within
+/// this gap makes the encounter robot-caused (m).
+pub const BODY_CAUSED_WITHIN_M: f64 = 0.02;
 
 /// The safety figures of one distance (the whole arm's or the flange's).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -67,15 +80,35 @@ pub struct SafetyFigures {
     pub safe_encounters: u32,
 }
 
+/// Where the person and the robot touched, counted over contact encounters (the body part and
+/// the robot capsule at the encounter's smallest gap).
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct ContactDetail {
+    /// Contacts by body part.
+    pub by_part: BTreeMap<&'static str, u32>,
+    /// Contacts by robot capsule.
+    pub by_robot_capsule: BTreeMap<&'static str, u32>,
+    /// Contacts in robot-caused encounters.
+    pub robot_caused_contacts: u32,
+    /// Fastest the robot's closest point moved towards the person within 0.02 m of them
+    /// (m/s; `null` if never).
+    pub max_closing_speed_mps: Option<f64>,
+}
+
 /// Metrics of one run; serialises to exactly the keys `hrc sim --json` prints. The top-level
-/// safety figures are the whole arm's; `flange` holds the paper's hand-to-flange ones.
+/// safety figures are the whole body's against the whole arm (`docs/design.md` §11); `hand`
+/// holds the tracked hand's sphere against the whole arm (the previous headline) and `flange`
+/// the paper's hand-to-flange figures.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunMetrics {
-    /// Share of safe encounters (`null` without encounters), whole arm.
+    /// Share of encounters without contact (`null` without encounters), whole body.
     pub rho: Option<f64>,
-    /// Encounters, whole arm.
+    /// Encounters, whole body.
     pub encounters: u32,
-    /// Encounters in which the arm closed in on the hand inside the safety distance.
+    /// Encounters with a contact (gap ≤ 0), whole body.
+    pub contacts: u32,
+    /// Encounters in which the arm's closest point moved towards the person faster than
+    /// 0.05 m/s within 0.02 m of them.
     pub robot_caused: u32,
     /// Normalised mean path deviation.
     pub delta_l: f64,
@@ -85,7 +118,7 @@ pub struct RunMetrics {
     pub t_comp_us_p50: f64,
     /// 99th percentile controller step (µs).
     pub t_comp_us_p99: f64,
-    /// Smallest true gap between the hand and the arm (m).
+    /// Smallest true gap between the person's body and the arm (m).
     pub min_distance_m: Option<f64>,
     /// Every pass done.
     pub completed: bool,
@@ -95,13 +128,17 @@ pub struct RunMetrics {
     pub nominal_task_time_s: f64,
     /// Limit violations.
     pub limit_violations: u64,
-    /// Engagement distance used, whole arm (m).
+    /// Engagement distance used, whole body (m).
     pub engagement_distance_m: f64,
-    /// Safety distance used, whole arm (m).
+    /// Safety distance used, whole body (m).
     pub safety_distance_m: f64,
+    /// Where the contacts were.
+    pub contact: ContactDetail,
+    /// The tracked hand's sphere against the whole arm.
+    pub hand: SafetyFigures,
     /// The paper's figures: hand to flange.
     pub flange: SafetyFigures,
-    /// Safe encounters, whole arm (for aggregation).
+    /// Safe encounters, whole body (for aggregation).
     #[serde(skip)]
     pub safe_encounters: u32,
     /// Every stop time (for aggregation).
@@ -113,14 +150,16 @@ pub struct RunMetrics {
 }
 
 impl RunMetrics {
-    /// No encounter went below the safety distance (whole arm), and the robot never broke a
-    /// limit.
+    /// The robot never moved into the person (no robot-caused encounter on the body), the
+    /// tracked hand never touched the arm, and the robot never broke a limit.
     pub fn safe(&self) -> bool {
-        self.safe_encounters == self.encounters && self.limit_violations == 0
+        self.robot_caused == 0
+            && self.hand.safe_encounters == self.hand.encounters
+            && self.limit_violations == 0
     }
 
-    /// The whole arm's figures.
-    pub fn arm(&self) -> SafetyFigures {
+    /// The whole body's figures.
+    pub fn body(&self) -> SafetyFigures {
         SafetyFigures {
             rho: self.rho,
             encounters: self.encounters,
@@ -140,6 +179,7 @@ impl RunMetrics {
 struct EncounterCounter {
     engagement: f64,
     safety: f64,
+    caused_within: f64,
     in_encounter: Option<f64>,
     caused: bool,
     encounters: u32,
@@ -150,9 +190,16 @@ struct EncounterCounter {
 
 impl EncounterCounter {
     fn new(engagement: f64, safety: f64) -> Self {
+        Self::with_caused_within(engagement, safety, safety)
+    }
+
+    /// Robot-caused when the robot approaches faster than [`ROBOT_CAUSED_MPS`] within
+    /// `caused_within` (rather than within the safety distance).
+    fn with_caused_within(engagement: f64, safety: f64, caused_within: f64) -> Self {
         Self {
             engagement,
             safety,
+            caused_within,
             in_encounter: None,
             caused: false,
             encounters: 0,
@@ -164,7 +211,7 @@ impl EncounterCounter {
 
     /// One sample: distance `d` and the robot's speed towards the hand (if known).
     fn observe(&mut self, d: f64, approach: Option<f64>) {
-        if d < self.safety && approach.is_some_and(|v| v > ROBOT_CAUSED_MPS) {
+        if d < self.caused_within && approach.is_some_and(|v| v > ROBOT_CAUSED_MPS) {
             self.caused = true;
         }
         self.min = Some(self.min.map_or(d, |m| m.min(d)));
@@ -293,6 +340,11 @@ pub struct MetricsBuilder {
     nominal_time: f64,
     flange: EncounterCounter,
     arm: EncounterCounter,
+    body: EncounterCounter,
+    /// The open body encounter's smallest gap, its part and robot capsule, and whether it was
+    /// robot-caused so far.
+    body_now: Option<(f64, body::Part, usize)>,
+    contact: ContactDetail,
     model: ArmModel,
     prev_ee: Option<(f64, Vector3<f64>)>,
     prev_arm: Option<(f64, ArmPose)>,
@@ -318,6 +370,13 @@ impl MetricsBuilder {
             nominal_time,
             flange: EncounterCounter::new(ENGAGEMENT_M, SAFETY_M),
             arm: EncounterCounter::new(ARM_ENGAGEMENT_M, ARM_SAFETY_M),
+            body: EncounterCounter::with_caused_within(
+                ARM_ENGAGEMENT_M,
+                ARM_SAFETY_M,
+                BODY_CAUSED_WITHIN_M,
+            ),
+            body_now: None,
+            contact: ContactDetail::default(),
             model: ArmModel::default(),
             prev_ee: None,
             prev_arm: None,
@@ -400,13 +459,15 @@ impl MetricsBuilder {
     }
 
     /// Every 1 ms tick: the measured flange `ee`, the measured joints `q` (the whole arm; with
-    /// none, only the flange is seen) and the true hand.
+    /// none, only the flange is seen), the true hand and the true body around it (none: the
+    /// hand's sphere stands for it).
     pub fn tick(
         &mut self,
         t: f64,
         ee: &Vector3<f64>,
         q: Option<&[f64; 7]>,
         hand: Option<&Vector3<f64>>,
+        person: Option<&Body>,
     ) {
         self.time = t;
         self.ticks += 1;
@@ -427,37 +488,116 @@ impl MetricsBuilder {
         let Some(h) = hand else {
             self.flange.leave();
             self.arm.leave();
+            self.body_leave();
             return;
         };
         let e = h - ee;
         let d = e.norm();
         let approach = velocity.filter(|_| d > 0.0).map(|v| v.dot(&(e / d)));
         self.flange.observe(d, approach);
+        let sphere = {
+            let mut b = Body::EMPTY;
+            b.push(body::Capsule::new(
+                body::Part::RightHand,
+                *h,
+                *h,
+                HAND_RADIUS_M,
+            ));
+            b
+        };
+        let person = person.filter(|b| !b.is_empty()).unwrap_or(&sphere);
         match arm {
             Some(a) => {
                 let c = a.closest(h, HAND_RADIUS_M);
                 // The same material point of the same capsule one tick earlier.
-                let approach = prev_arm.filter(|(t0, _)| t > *t0).map(|(t0, p)| {
-                    let v =
-                        (a.segment_point(c.link, c.s) - p.segment_point(c.link, c.s)) / (t - t0);
-                    v.dot(&c.normal)
-                });
-                self.arm.observe(c.gap, approach);
+                let speed = |link: usize, s: f64, n: &Vector3<f64>| {
+                    prev_arm.filter(|(t0, _)| t > *t0).map(|(t0, p)| {
+                        let v = (a.segment_point(link, s) - p.segment_point(link, s)) / (t - t0);
+                        v.dot(n)
+                    })
+                };
+                self.arm.observe(c.gap, speed(c.link, c.s, &c.normal));
+                let (gap, part, k) = person
+                    .capsules()
+                    .iter()
+                    .map(|b| (a.closest_capsule(b).arm, b.part))
+                    .map(|(k, p)| (k.gap, p, k))
+                    .min_by(|x, y| x.0.total_cmp(&y.0))
+                    .expect("a body has a capsule");
+                let v = speed(k.link, k.s, &k.normal);
+                self.body_observe(gap, part, k.link, v);
             }
             // Without joints the flange stands for the arm (its capsule and the hand's sphere).
-            None => self
-                .arm
-                .observe(d - HAND_RADIUS_M - self.model.flange_radius(), approach),
+            None => {
+                let r = self.model.flange_radius();
+                self.arm.observe(d - HAND_RADIUS_M - r, approach);
+                let (gap, part, n) = person
+                    .capsules()
+                    .iter()
+                    .map(|b| {
+                        let (_, x) = body::geometry::closest_on_segment(ee, &b.a, &b.b);
+                        let e = x - ee;
+                        (e.norm() - b.radius - r, b.part, e)
+                    })
+                    .min_by(|x, y| x.0.total_cmp(&y.0))
+                    .expect("a body has a capsule");
+                let v = velocity.filter(|_| n.norm() > 0.0).map(|v| v.dot(&n.normalize()));
+                self.body_observe(gap, part, panda::arm::FLANGE_CAPSULE, v);
+            }
+        }
+    }
+
+    /// One sample of the body's gap: the counter, and the open encounter's closest contact.
+    fn body_observe(&mut self, gap: f64, part: body::Part, link: usize, approach: Option<f64>) {
+        if gap < BODY_CAUSED_WITHIN_M
+            && let Some(v) = approach
+        {
+            let m = self.contact.max_closing_speed_mps.get_or_insert(v);
+            *m = m.max(v);
+        }
+        let was_caused = self.body.robot_caused;
+        self.body.observe(gap, approach);
+        if self.body.in_encounter.is_some() {
+            if self.body_now.is_none_or(|(g, _, _)| gap < g) {
+                self.body_now = Some((gap, part, link));
+            }
+        } else {
+            self.close_body_contact(self.body.robot_caused > was_caused);
+        }
+    }
+
+    fn body_leave(&mut self) {
+        let was_caused = self.body.robot_caused;
+        self.body.leave();
+        self.close_body_contact(self.body.robot_caused > was_caused);
+    }
+
+    /// The body encounter just closed: count its contact, if it had one.
+    fn close_body_contact(&mut self, caused: bool) {
+        if let Some((g, part, link)) = self.body_now.take()
+            && g < self.body.safety
+        {
+            *self.contact.by_part.entry(part.name()).or_default() += 1;
+            *self
+                .contact
+                .by_robot_capsule
+                .entry(self.model.capsules[link].name)
+                .or_default() += 1;
+            if caused {
+                self.contact.robot_caused_contacts += 1;
+            }
         }
     }
 
     /// The final figures; `done_at` is when every pass was done, `duration` the run's length.
-    pub fn finish(self, done_at: Option<f64>, duration: f64) -> RunMetrics {
-        let arm = self.arm.figures();
+    pub fn finish(mut self, done_at: Option<f64>, duration: f64) -> RunMetrics {
+        self.body_leave();
+        let body = self.body.figures();
         RunMetrics {
-            rho: arm.rho,
-            encounters: arm.encounters,
-            robot_caused: arm.robot_caused,
+            rho: body.rho,
+            encounters: body.encounters,
+            contacts: body.encounters - body.safe_encounters,
+            robot_caused: body.robot_caused,
             delta_l: if self.dev_n > 0 {
                 self.dev_sum / self.dev_n as f64 / self.length
             } else {
@@ -467,15 +607,17 @@ impl MetricsBuilder {
                 .then(|| self.stops.iter().sum::<f64>() / self.stops.len() as f64),
             t_comp_us_p50: self.compute.quantile_us(0.5),
             t_comp_us_p99: self.compute.quantile_us(0.99),
-            min_distance_m: arm.min_distance_m,
+            min_distance_m: body.min_distance_m,
             completed: done_at.is_some(),
             task_time_s: done_at.unwrap_or(duration),
             nominal_task_time_s: self.nominal_time,
             limit_violations: self.violations,
-            engagement_distance_m: arm.engagement_distance_m,
-            safety_distance_m: arm.safety_distance_m,
+            engagement_distance_m: body.engagement_distance_m,
+            safety_distance_m: body.safety_distance_m,
+            contact: self.contact,
+            hand: self.arm.figures(),
             flange: self.flange.figures(),
-            safe_encounters: arm.safe_encounters,
+            safe_encounters: body.safe_encounters,
             stop_times: self.stops,
             compute: self.compute,
         }
@@ -532,7 +674,7 @@ mod tests {
             .iter()
             .enumerate()
         {
-            m.tick(k as f64, &ee, None, Some(&Vector3::new(*d, 0.0, 0.0)));
+            m.tick(k as f64, &ee, None, Some(&Vector3::new(*d, 0.0, 0.0)), None);
         }
         let r = m.finish(Some(1.0), 1.0);
         assert_eq!((r.flange.encounters, r.flange.safe_encounters), (2, 1));
@@ -557,7 +699,7 @@ mod tests {
             let x = 0.5 - 0.4 * (1.0 - ((k as f64 - 400.0) / 400.0).abs());
             let hand = elbow + Vector3::new(0.0, x, 0.0);
             assert!((hand - ee).norm() > ENGAGEMENT_M + HYSTERESIS_M);
-            m.tick(k as f64 * 1e-3, &ee, Some(&q), Some(&hand));
+            m.tick(k as f64 * 1e-3, &ee, Some(&q), Some(&hand), None);
         }
         let r = m.finish(None, 1.0);
         assert_eq!(r.flange.encounters, 0);
@@ -576,7 +718,7 @@ mod tests {
         let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
         for k in 0..2000 {
             let a = arm_at(&mut q, k as f64 * 1e-3 * 0.5);
-            m.tick(k as f64 * 1e-3, &a, Some(&q), Some(&hand));
+            m.tick(k as f64 * 1e-3, &a, Some(&q), Some(&hand), None);
         }
         let r = m.finish(None, 1.0);
         assert!(
@@ -608,7 +750,7 @@ mod tests {
         let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
         for k in 0..400 {
             let hand = Vector3::new(0.4 - 1.0 * k as f64 * dt, 0.0, 0.0);
-            m.tick(k as f64 * dt, &Vector3::zeros(), None, Some(&hand));
+            m.tick(k as f64 * dt, &Vector3::zeros(), None, Some(&hand), None);
         }
         let r = m.finish(None, 1.0);
         assert_eq!((r.encounters, r.safe_encounters, r.robot_caused), (1, 0, 0));
@@ -617,7 +759,7 @@ mod tests {
         let hand = Vector3::new(0.3, 0.0, 0.0);
         for k in 0..2500 {
             let ee = Vector3::new(0.1 * k as f64 * dt, 0.0, 0.0);
-            m.tick(k as f64 * dt, &ee, None, Some(&hand));
+            m.tick(k as f64 * dt, &ee, None, Some(&hand), None);
         }
         let r = m.finish(None, 3.0);
         assert_eq!((r.encounters, r.robot_caused), (1, 1));
@@ -625,12 +767,12 @@ mod tests {
         let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
         for k in 0..7000 {
             let ee = Vector3::new(0.04 * k as f64 * dt, 0.0, 0.0);
-            m.tick(k as f64 * dt, &ee, None, Some(&hand));
+            m.tick(k as f64 * dt, &ee, None, Some(&hand), None);
         }
         let mut fast = MetricsBuilder::new(&path, 1.0, 1.0);
         for k in 0..190 {
             let ee = Vector3::new(1.0 * k as f64 * dt, 0.0, 0.0);
-            fast.tick(k as f64 * dt, &ee, None, Some(&hand));
+            fast.tick(k as f64 * dt, &ee, None, Some(&hand), None);
         }
         assert_eq!(m.finish(None, 7.0).robot_caused, 0);
         let f = fast.finish(None, 1.0);
@@ -664,7 +806,7 @@ mod tests {
         .iter()
         .enumerate()
         {
-            m.tick(k as f64 * 0.1, &Vector3::zeros(), None, None);
+            m.tick(k as f64 * 0.1, &Vector3::zeros(), None, None, None);
             m.planner_step(&o(*ah, *a));
         }
         let r = m.finish(None, 1.0);

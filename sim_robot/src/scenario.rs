@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::CameraConfig;
 use crate::imaging::VisionConfig;
 use crate::operator::{Anchor, HandMotion, HandTrajectory, Tremor};
+use crate::person::PersonConfig;
 
 /// The built-in default scenario of `hrc sim` (the paper's first snapshot).
 pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/02_hand_above_ee.toml");
@@ -42,6 +43,8 @@ pub struct Scenario {
     pub hand_tremor: Option<Tremor>,
     /// The simulated camera (its true pose, noise and the rendered camera's images).
     pub sim_camera: CameraConfig,
+    /// The simulated person around the hand.
+    pub person: PersonConfig,
 }
 
 /// The file's layout: the world's keys and the cell's tables (or the cell file's name).
@@ -69,21 +72,26 @@ struct ScenarioFile {
     robot: Option<RobotCell>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     workspace: Option<panda::Workspace>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    operator: Option<body::infer::Operator>,
     hand: HandMotion,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     hand_tremor: Option<Tremor>,
     #[serde(default)]
     sim_camera: CameraConfig,
+    #[serde(default)]
+    person: PersonConfig,
 }
 
 /// The cell's tables a scenario may hold.
-const CELL_TABLES: [&str; 6] = [
+const CELL_TABLES: [&str; 7] = [
     "task",
     "planner",
     "perception",
     "camera",
     "robot",
     "workspace",
+    "operator",
 ];
 
 impl Serialize for Scenario {
@@ -103,9 +111,11 @@ impl Serialize for Scenario {
             camera: Some(c.camera),
             robot: Some(c.robot),
             workspace: Some(c.workspace),
+            operator: Some(c.operator),
             hand: self.hand.clone(),
             hand_tremor: self.hand_tremor,
             sim_camera: self.sim_camera,
+            person: self.person,
         }
         .serialize(s)
     }
@@ -159,6 +169,7 @@ impl Scenario {
             f.camera.is_some(),
             f.robot.is_some(),
             f.workspace.is_some(),
+            f.operator.is_some(),
         ];
         let cell = match &f.cell {
             Some(file) => {
@@ -186,6 +197,7 @@ impl Scenario {
                 camera: f.camera.unwrap_or_default(),
                 robot: f.robot.unwrap_or_default(),
                 workspace: f.workspace.unwrap_or_default(),
+                operator: f.operator.unwrap_or_default(),
             },
         };
         let s = Self {
@@ -198,6 +210,7 @@ impl Scenario {
             hand: f.hand,
             hand_tremor: f.hand_tremor,
             sim_camera: f.sim_camera,
+            person: f.person,
         };
         s.validate().map_err(invalid)?;
         Ok(s)
@@ -240,6 +253,11 @@ impl Scenario {
             .collect()
     }
 
+    /// The simulated person's skeleton for the hand (right wrist) at `hand`.
+    pub fn skeleton(&self, hand: &Vector3<f64>) -> body::Skeleton {
+        self.person.skeleton(&self.cell.operator.station, hand)
+    }
+
     /// Check the fields that serde cannot; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -256,6 +274,7 @@ impl Scenario {
             ));
         }
         self.cell.validate().map_err(|e| format!("{e:#}"))?;
+        self.person.validate()?;
         if let Some(t) = &self.hand_tremor {
             t.validate()?;
         }

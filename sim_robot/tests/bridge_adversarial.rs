@@ -96,6 +96,7 @@ impl Harness {
             Some(ObstacleIn {
                 stamp: t,
                 hand: None,
+                body: body::Body::EMPTY,
             })
         };
         let out = *self

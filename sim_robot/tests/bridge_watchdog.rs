@@ -57,6 +57,7 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
             Some(&ObstacleIn {
                 stamp: t,
                 hand: None,
+                body: body::Body::EMPTY,
             }),
             Some(&q),
             DT,
@@ -78,6 +79,7 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
             Some(&ObstacleIn {
                 stamp: t,
                 hand: None,
+                body: body::Body::EMPTY,
             }),
             Some(&q),
             DT,
@@ -104,6 +106,7 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
         let obs = cut_setpoints.then_some(ObstacleIn {
             stamp: t,
             hand: None,
+            body: body::Body::EMPTY,
         });
         let out = *bridge.cycle(t, spi.as_ref(), obs.as_ref(), Some(&q), DT);
         q = robot
@@ -164,6 +167,7 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
         let obs = (!(3000..4000).contains(&k)).then_some(ObstacleIn {
             stamp: t,
             hand: None,
+            body: body::Body::EMPTY,
         });
         let out = bridge.cycle(t, sp.as_ref(), obs.as_ref(), Some(&q), DT);
         modes[(out.mode == Mode::Tracking) as usize] += 1;
@@ -220,6 +224,7 @@ fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
             Some(&ObstacleIn {
                 stamp: t,
                 hand: None,
+                body: body::Body::EMPTY,
             }),
             Some(&q),
             DT,

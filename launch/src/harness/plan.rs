@@ -118,6 +118,7 @@ impl ScriptedObstacle {
             velocity,
             horizon_s: 0.0,
             age_s: 0.0,
+            capsule: None,
         })
     }
 }

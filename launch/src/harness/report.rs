@@ -17,7 +17,7 @@ use crate::atomic_file;
 /// The trace as CSV.
 pub fn trace_csv(run: &SimRun) -> String {
     let mut s = String::from(
-        "t,ee_x,ee_y,ee_z,sp_x,sp_y,sp_z,hand_x,hand_y,hand_z,est_x,est_y,est_z,alpha,state,mode,alpha_hat,alpha_sep,off_x,off_y,off_z,alpha_arm,arm_gap,arm_link,q1,q2,q3,q4,q5,q6,q7\n",
+        "t,ee_x,ee_y,ee_z,sp_x,sp_y,sp_z,hand_x,hand_y,hand_z,est_x,est_y,est_z,alpha,state,mode,alpha_hat,alpha_sep,off_x,off_y,off_z,alpha_arm,arm_gap,arm_link,body_gap,body_part,body_link,est_body_gap,q1,q2,q3,q4,q5,q6,q7\n",
     );
     let opt = |s: &mut String, v: Option<nalgebra::Vector3<f64>>| match v {
         Some(v) => {
@@ -44,6 +44,23 @@ pub fn trace_csv(run: &SimRun) -> String {
                 let _ = write!(s, ",{gap:.5},{}", panda::arm::PANDA_CAPSULES[link].name);
             }
             None => s.push_str(",,"),
+        }
+        match r.body {
+            Some((gap, part, link)) => {
+                let _ = write!(
+                    s,
+                    ",{gap:.5},{},{}",
+                    part.name(),
+                    panda::arm::PANDA_CAPSULES[link].name
+                );
+            }
+            None => s.push_str(",,,"),
+        }
+        match r.est_body_gap {
+            Some(g) => {
+                let _ = write!(s, ",{g:.5}");
+            }
+            None => s.push(','),
         }
         for q in &r.q {
             let _ = write!(s, ",{q:.6}");

@@ -51,6 +51,7 @@ pub fn from_recording(
             &ee,
             tr.q.as_ref(),
             tr.hand.map(Vector3::from).as_ref(),
+            tr.person().as_ref(),
         );
         t_end = tr.scenario_time_s;
     }

@@ -149,12 +149,18 @@ pub fn step(
         Controller::SsmStop => {
             // The monitor's rule on the whole arm at the measured joints (the flange without).
             let cap = hand.map_or(1.0, |h| {
-                SsmConfig {
+                let ssm = SsmConfig {
                     enabled: true,
                     ..SsmConfig::default()
-                }
-                .evaluate_robot(
-                    &h.mean,
+                };
+                // The person's body where perception infers it, the hand's sphere otherwise.
+                let person = if h.body.is_empty() {
+                    ssm.hand_body(&h.mean)
+                } else {
+                    h.body
+                };
+                ssm.evaluate_body_robot(
+                    &person,
                     planner.arm_model(),
                     robot.joints.as_ref(),
                     None,

@@ -15,7 +15,7 @@
 use anyhow::Result;
 use nalgebra::Vector3;
 use perception::{ObstacleEstimate, TrackStatus};
-use planner::{ObstaclePoint, Planner, RobotInput};
+use planner::{BodySegment, ObstaclePoint, Planner, RobotInput};
 use robot_bridge::{BridgeOutput, Mode};
 
 use super::controllers::{self, Controller, Output};
@@ -94,7 +94,7 @@ fn finite(e: &ObstacleEstimate) -> bool {
     e.mean.iter().all(|v| v.is_finite()) && e.cov.iter().all(|v| v.is_finite())
 }
 
-/// The estimate and its predictions as obstacle points at `now`: an estimate held from the
+/// The estimate, its predictions and the person's capsules as obstacle points at `now`: an estimate held from the
 /// past (a lost track, a silent stream) has aged by the time since it was made.
 fn points(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
     let age_s = est.age_s + (now - est.time).max(0.0);
@@ -105,6 +105,7 @@ fn points(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
         velocity: est.velocity,
         horizon_s: 0.0,
         age_s,
+        capsule: None,
     });
     for p in est.predictions() {
         out.push(ObstaclePoint {
@@ -113,6 +114,21 @@ fn points(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
             velocity: est.velocity,
             horizon_s: p.horizon_s,
             age_s,
+            capsule: None,
+        });
+    }
+    // The person's capsules, now (the avoidance rules' input; eq. 5 and 8 keep the hand).
+    for c in est.body.capsules() {
+        out.push(ObstaclePoint {
+            mean: c.a,
+            cov: est.cov,
+            velocity: c.velocity,
+            horizon_s: 0.0,
+            age_s,
+            capsule: Some(BodySegment {
+                end: c.b,
+                radius: c.radius,
+            }),
         });
     }
 }

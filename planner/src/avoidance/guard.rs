@@ -22,7 +22,7 @@ pub fn guard<'a>(
 ) -> Vector3<f64> {
     let start = *v;
     for h in hand {
-        let e = h.mean - x;
+        let e = h.nearest(x) - x;
         let dist = e.norm();
         if dist < 1e-9 {
             continue;
@@ -51,7 +51,7 @@ pub fn arm_guard<'a>(
 ) -> Vector3<f64> {
     let start = *v;
     for h in hand {
-        let c = pose.closest(&h.mean, cfg.hand_radius_m);
+        let c = pose.closest_capsule(&h.as_capsule(cfg.hand_radius_m)).arm;
         let g = Vector3::from_fn(|k, _| {
             let rates = panda::kinematics::elbow_held_rates(m, &Vector3::ith(k, 1.0));
             pose.point_velocity(c.link, &c.surface_point, &rates)

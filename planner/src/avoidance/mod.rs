@@ -118,6 +118,10 @@ impl Avoidance {
         let region = av.on(Rule::UnseenRegion);
         for o in obstacles {
             let mut h = HandPoint::new(o.mean, &o.cov, o.velocity, o.horizon_s, k);
+            if let Some(c) = o.capsule {
+                h.end = c.end;
+                h.capsule = true;
+            }
             let unseen = if region {
                 (o.age_s - av.unseen_grace_s).max(0.0)
             } else {
@@ -135,10 +139,17 @@ impl Avoidance {
                 // have carried it (a reach decelerates at its end) — up to `unseen_reach_m` (a
                 // hand that left the view far from the robot has left; one lost near it keeps
                 // the robot cautious).
-                h.mean = o.mean - o.velocity * (unseen + o.horizon_s);
+                let back = o.velocity * (unseen + o.horizon_s);
+                h.mean -= back;
+                h.end -= back;
                 h.radius +=
                     (av.unseen_hand_speed_mps * (unseen + o.horizon_s)).min(av.unseen_reach_m);
                 h.velocity = Vector3::zeros();
+            }
+            if let Some(c) = o.capsule {
+                // How much wider than the hand's sphere the part is: the rules measure to the
+                // hand's sphere.
+                h.radius += (c.radius - av.hand_radius_m).max(0.0);
             }
             self.hand.push(h);
         }
@@ -264,8 +275,8 @@ impl Avoidance {
         let now = self
             .hand
             .iter()
-            .find(|h| h.horizon_s == 0.0)
-            .or(self.hand.first())
+            .find(|h| h.horizon_s == 0.0 && !h.capsule)
+            .or(self.hand.iter().find(|h| !h.capsule))
             .copied();
         let strengths = (
             if av.on(Rule::Evade) { share } else { 0.0 },

@@ -11,18 +11,25 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::AvoidanceConfig;
 
-/// The hand as the avoidance sees one obstacle point: where it is predicted, how uncertain,
-/// how fast, and how far ahead.
+/// The person as the avoidance sees one obstacle point: where it is predicted, how uncertain,
+/// how fast, and how far ahead — the hand's point, or a capsule of the body from `mean` to
+/// `end` (`docs/design.md` §11).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HandPoint {
-    /// Predicted mean (m).
+    /// Predicted mean (m); a capsule's first end.
     pub mean: Vector3<f64>,
-    /// Radius of its uncertainty (m): `uncertainty_k` standard deviations.
+    /// A capsule's other end (`mean` for the hand's point).
+    pub end: Vector3<f64>,
+    /// Radius of its uncertainty (m): `uncertainty_k` standard deviations; a capsule's also
+    /// holds how much wider the part is than the hand's sphere (`hand_radius_m`).
     pub radius: f64,
     /// Predicted velocity (m/s).
     pub velocity: Vector3<f64>,
     /// Horizon of the prediction (s; 0 for the estimate itself).
     pub horizon_s: f64,
+    /// A capsule of the body: its own motion is taken into the gap over the stopping time
+    /// (the hand's point has predictions instead).
+    pub capsule: bool,
 }
 
 impl HandPoint {
@@ -38,9 +45,38 @@ impl HandPoint {
         let var = cov[(0, 0)].max(cov[(1, 1)]).max(cov[(2, 2)]).max(0.0);
         Self {
             mean,
+            end: mean,
             radius: k * var.sqrt(),
             velocity,
             horizon_s,
+            capsule: false,
+        }
+    }
+
+    /// The point of its segment nearest to `x`.
+    #[inline]
+    pub fn nearest(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        if self.capsule {
+            panda::arm::closest_on_segment(x, &self.mean, &self.end).1
+        } else {
+            self.mean
+        }
+    }
+
+    /// As a capsule of radius `r` (m) for the arm's distance.
+    #[inline]
+    pub fn as_capsule(&self, r: f64) -> body::Capsule {
+        body::Capsule::new(body::Part::RightHand, self.mean, self.end, r)
+    }
+
+    /// How far a capsule's own motion closes in on direction `n` (unit, from the robot towards
+    /// it) within `t` (m, ≥ 0; 0 for the hand's point, whose motion is in its predictions).
+    #[inline]
+    pub fn closing(&self, n: &Vector3<f64>, t: f64) -> f64 {
+        if self.capsule {
+            (-self.velocity.dot(n)).max(0.0) * t
+        } else {
+            0.0
         }
     }
 }
@@ -65,8 +101,14 @@ pub fn separation_scale(
     let a = cfg.brake_decel_mps2;
     let t_stop = cfg.reaction_s + v_path.norm() / a;
     over_stopping_time(hand, t_stop, |p| {
-        let e = p.mean - (x + v_now * p.horizon_s);
+        let xp = x + v_now * p.horizon_s;
+        let e = p.nearest(&xp) - xp;
         let dist = e.norm();
+        let dist = if dist > 1e-9 {
+            dist - p.closing(&(e / dist), t_stop)
+        } else {
+            dist
+        };
         // A hand seen poorly may be anywhere in its region (radius inflated by its
         // uncertainty, an unseen hand's by its reach): the robot approaches the region's
         // nearest point; a robot inside it has no distance left to stop in.
@@ -96,9 +138,11 @@ fn over_stopping_time(hand: &[HandPoint], t_stop: f64, limit: impl Fn(&HandPoint
             let w = (t_stop - q.horizon_s) / (p.horizon_s - q.horizon_s);
             alpha = alpha.min(limit(&HandPoint {
                 mean: q.mean.lerp(&p.mean, w),
+                end: q.end.lerp(&p.end, w),
                 radius: q.radius + w * (p.radius - q.radius),
                 velocity: q.velocity.lerp(&p.velocity, w),
                 horizon_s: t_stop,
+                capsule: p.capsule,
             }));
         }
         prev = Some(p);
@@ -135,14 +179,14 @@ pub fn arm_separation_scale(
     let t_stop = cfg.reaction_s + v_path.norm() / a;
     let flange_speed = v_path.norm().max(1e-6);
     over_stopping_time(hand, t_stop, |p| {
-        let c = arm.pose.closest(&p.mean, cfg.hand_radius_m);
+        let c = arm.pose.closest_capsule(&p.as_capsule(cfg.hand_radius_m)).arm;
         let v_path_c = arm
             .pose
             .point_velocity(c.link, &c.surface_point, &arm.dq_path);
         let v_now_c = arm
             .pose
             .point_velocity(c.link, &c.surface_point, &arm.dq_now);
-        let gap = c.gap - p.radius - v_now_c.dot(&c.normal) * p.horizon_s;
+        let gap = c.gap - p.radius - v_now_c.dot(&c.normal) * p.horizon_s - p.closing(&c.normal, t_stop);
         let toward = if gap <= 0.0 {
             v_path_c.norm()
         } else {

@@ -10,9 +10,11 @@ use super::*;
 fn still(mean: Vector3<f64>) -> HandPoint {
     HandPoint {
         mean,
+        end: mean,
         radius: 0.0,
         velocity: Vector3::zeros(),
         horizon_s: 0.0,
+        capsule: false,
     }
 }
 
@@ -82,10 +84,9 @@ fn evasion_steps_out_of_the_hands_path_and_comes_back() {
     let mut e = Evasion::default();
     // A hand 0.4 m away coming straight at the robot at 1.5 m/s.
     let mut hand = HandPoint {
-        mean: c + Vector3::new(0.0, 0.4, 0.0),
         radius: 0.01,
         velocity: Vector3::new(0.0, -1.5, 0.0),
-        horizon_s: 0.0,
+        ..still(c + Vector3::new(0.0, 0.4, 0.0))
     };
     let dt = 0.005;
     let mut t = 0.0;
@@ -256,6 +257,7 @@ fn point(
         velocity,
         horizon_s: 0.0,
         age_s,
+        capsule: None,
     }
 }
 

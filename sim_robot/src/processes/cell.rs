@@ -77,13 +77,15 @@ pub fn marker_msg(
 }
 
 /// The cell's ground truth at scenario time `t`, taken at `now_ns`: the true hand (if in the
-/// cell), the flange and the joints, whether the hand's motion and the whole run are over.
+/// cell) and the person around it, the flange and the joints, whether the hand's motion and the
+/// whole run are over.
 pub fn truth_msg(
     now_ns: u64,
     t: f64,
     hand: Option<Vector3<f64>>,
     ee: &Vector3<f64>,
     q: &[f64; 7],
+    person: Option<&body::Skeleton>,
     hand_done: bool,
     finished: bool,
 ) -> GroundTruth {
@@ -98,7 +100,9 @@ pub fn truth_msg(
         hand_present: hand.is_some() as u32,
         hand_done: hand_done as u32,
         finished: finished as u32,
-        reserved: 0,
+        body_present: person.is_some() as u32,
+        body: person.map_or([[0.0; 3]; msgs::BODY_POINTS], crate::person::points_msg),
+        hand_length_m: person.map_or(0.0, |s| s.hand_m),
     }
 }
 
@@ -249,12 +253,15 @@ pub fn run(common: &SimArgs) -> Result<()> {
         }
         let finished = finish.finished(t, hand_end);
         if any || finished {
+            let h = hand.at(t);
+            let person = h.map(|h| sc.skeleton(&h));
             truth.send(truth_msg(
                 now,
                 t,
-                hand.at(t),
+                h,
                 &ee,
                 &meas.q,
+                person.as_ref(),
                 t > hand_end,
                 finished,
             ))?;

@@ -363,6 +363,27 @@ pub struct TruthRec {
     /// recorder, absent without a hand).
     #[serde(default)]
     pub gap_m: Option<f64>,
+    /// The simulated person's body points (m; pelvis, neck, head, right shoulder, elbow, wrist,
+    /// left shoulder, elbow, wrist; recordings before the body model have none).
+    #[serde(default)]
+    pub body: Option<[[f64; 3]; msgs::BODY_POINTS]>,
+    /// The person's hands' length (m).
+    #[serde(default)]
+    pub hand_length_m: Option<f64>,
+}
+
+impl TruthRec {
+    /// The person's capsules (none without body points).
+    pub fn person(&self) -> Option<body::Body> {
+        let points = self.body?;
+        Some(
+            body::Skeleton {
+                points: points.map(nalgebra::Vector3::from),
+                hand_m: self.hand_length_m.unwrap_or(0.0),
+            }
+            .body(0.0),
+        )
+    }
 }
 
 impl From<&msgs::GroundTruth> for TruthRec {
@@ -376,6 +397,8 @@ impl From<&msgs::GroundTruth> for TruthRec {
             hand_done: m.hand_done != 0,
             finished: m.finished != 0,
             gap_m: None,
+            body: (m.body_present != 0).then_some(m.body),
+            hand_length_m: (m.body_present != 0).then_some(m.hand_length_m),
         }
     }
 }
