@@ -107,7 +107,12 @@ impl Operator {
         } else {
             st.forward()
         };
-        add(Part::RightHand, *wrist, wrist + dir * self.arm.hand_m, *velocity);
+        add(
+            Part::RightHand,
+            *wrist,
+            wrist + dir * self.arm.hand_m,
+            *velocity,
+        );
         for e in elbows {
             add(Part::RightForearm, e, *wrist, *velocity);
             add(Part::RightUpperArm, shoulder, e, velocity * 0.5);
@@ -158,7 +163,11 @@ mod tests {
             Vector3::new(0.75, 0.2, 0.15),
         ] {
             let inferred = op.infer(&wrist, &Vector3::zeros(), 0.0);
-            let torso = inferred.capsules().iter().find(|c| c.part == Part::Torso).unwrap();
+            let torso = inferred
+                .capsules()
+                .iter()
+                .find(|c| c.part == Part::Torso)
+                .unwrap();
             for arm in [Anthropometry::P50, Anthropometry::P95] {
                 let real = op.station.reach(&arm, &wrist, 30.0);
                 let neck_real = (real.at(Point::Neck) - wrist).norm();

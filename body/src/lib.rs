@@ -23,7 +23,7 @@ mod station;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-pub use skeleton::{Point, Skeleton, POINTS};
+pub use skeleton::{POINTS, Point, Skeleton};
 pub use station::{Anthropometry, Station, StationError};
 
 /// Most capsules a body has.
@@ -144,7 +144,11 @@ impl Capsule {
 
     /// Whether every number is finite.
     pub fn is_finite(&self) -> bool {
-        self.a.iter().chain(self.b.iter()).chain(self.velocity.iter()).all(|v| v.is_finite())
+        self.a
+            .iter()
+            .chain(self.b.iter())
+            .chain(self.velocity.iter())
+            .all(|v| v.is_finite())
             && self.radius.is_finite()
     }
 }

@@ -87,7 +87,11 @@ impl Skeleton {
         let (e, w) = (self.at(elbow), self.at(wrist));
         let d = w - e;
         let n = d.norm();
-        if n > 1e-9 { w + d * (self.hand_m / n) } else { w }
+        if n > 1e-9 {
+            w + d * (self.hand_m / n)
+        } else {
+            w
+        }
     }
 
     /// The capsules, with each part's radius ([`Part::radius`]) grown by `grow` (m): hands,
@@ -104,14 +108,22 @@ impl Skeleton {
             self.hand_tip(RightElbow, RightWrist),
         );
         add(Part::RightForearm, self.at(RightElbow), self.at(RightWrist));
-        add(Part::RightUpperArm, self.at(RightShoulder), self.at(RightElbow));
+        add(
+            Part::RightUpperArm,
+            self.at(RightShoulder),
+            self.at(RightElbow),
+        );
         add(
             Part::LeftHand,
             self.at(LeftWrist),
             self.hand_tip(LeftElbow, LeftWrist),
         );
         add(Part::LeftForearm, self.at(LeftElbow), self.at(LeftWrist));
-        add(Part::LeftUpperArm, self.at(LeftShoulder), self.at(LeftElbow));
+        add(
+            Part::LeftUpperArm,
+            self.at(LeftShoulder),
+            self.at(LeftElbow),
+        );
         add(Part::Torso, self.at(Pelvis), self.at(Neck));
         add(Part::Head, self.at(Head), self.at(Head));
         b

@@ -305,8 +305,14 @@ mod tests {
                     s.at(Point::RightWrist),
                 );
                 assert_eq!(wr, wrist);
-                assert!(((sh - el).norm() - arm.upper_arm_m).abs() < 1e-9, "{wrist} {swivel}");
-                assert!(((el - wr).norm() - arm.forearm_m).abs() < 1e-9, "{wrist} {swivel}");
+                assert!(
+                    ((sh - el).norm() - arm.upper_arm_m).abs() < 1e-9,
+                    "{wrist} {swivel}"
+                );
+                assert!(
+                    ((el - wr).norm() - arm.forearm_m).abs() < 1e-9,
+                    "{wrist} {swivel}"
+                );
                 // The pelvis never moves; the shoulder stays on the person's right.
                 assert_eq!(s.at(Point::Pelvis), Vector3::new(1.05, 0.0, 0.0));
                 assert!((sh - s.at(Point::Neck)).dot(&st.right()) > 0.18);

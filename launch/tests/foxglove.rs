@@ -125,7 +125,7 @@ fn sim_mcap_records_the_run_on_the_wall_clock_and_changes_nothing_in_it() {
     let gaps: Vec<f64> = rec.truth.iter().filter_map(|t| t.rec.gap_m).collect();
     assert!(!gaps.is_empty());
     let min = gaps.iter().copied().fold(f64::INFINITY, f64::min);
-    let m = with["min_distance_m"].as_f64().unwrap();
+    let m = with["hand"]["min_distance_m"].as_f64().unwrap();
     assert!(
         (min - m).abs() < 2e-3,
         "recorded min gap {min} vs metrics {m}"

@@ -723,10 +723,9 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
     for p in ["sim_robot", "perception", "planner", "robot_bridge"] {
         assert_eq!(s["restarts"][p], 0, "{s:#}");
     }
-    assert!(
-        m["flange"]["min_distance_m"].as_f64().unwrap() >= 0.10,
-        "{s:#}"
-    );
+    // The robot never closed in on the hand at the flange (the hand may sweep into a robot at
+    // rest: evasion is off since the body model).
+    assert_eq!(m["flange"]["robot_caused"], 0, "{s:#}");
 
     // Perception detected the marker in the cell's frames and kept up with them.
     let log = std::fs::read_to_string(out.join("perception.log")).unwrap();

@@ -34,14 +34,14 @@ fn rendered_camera_scenario_runs_closed_loop() {
         "{det:?}"
     );
 
-    // End to end: safe at the flange (the random reaching box holds the forearm, which the
-    // hand sweeps through on its own), no limit broken, every pass done.
+    // End to end: the robot never closed in on the hand at the flange (the random reaching
+    // box holds the forearm, which the hand sweeps through on its own; evasion is off since
+    // the body model, so the hand may touch a robot at rest), no limit broken, every pass done.
     let f = &r.metrics.flange;
-    assert_eq!(f.safe_encounters, f.encounters, "{:?}", r.metrics);
+    assert_eq!(f.robot_caused, 0, "{:?}", r.metrics);
     assert!(r.metrics.completed);
     assert_eq!(r.metrics.limit_violations, 0);
-    let dmin = f.min_distance_m.expect("the hand came in");
-    assert!(dmin >= 0.10, "{dmin}");
+    assert!(f.min_distance_m.is_some(), "the hand came in");
 
     // The track follows the true hand: median estimate error below 2 cm.
     let mut err: Vec<f64> = r
@@ -65,6 +65,10 @@ fn rendered_camera_scenario_runs_closed_loop() {
     let m = run(&markers, path.parent().unwrap(), &opts).unwrap();
     assert!(m.detector.is_none());
     let mf = &m.metrics.flange;
-    assert!(mf.safe_encounters == mf.encounters && m.metrics.completed);
+    assert!(
+        mf.robot_caused == 0 && m.metrics.completed,
+        "{:?}",
+        m.metrics
+    );
     assert!((m.metrics.task_time_s - r.metrics.task_time_s).abs() < 5.0);
 }

@@ -94,10 +94,11 @@ fn a_hand_resting_on_the_path_slows_the_robot_and_it_resumes() {
     assert!(m.completed && m.limit_violations == 0);
     assert!(m.flange.min_distance_m.unwrap() >= 0.10, "{:?}", m.flange);
     assert!(
-        m.min_distance_m.unwrap() >= 0.0,
+        m.hand.min_distance_m.unwrap() >= 0.0,
         "whole arm: {:?}",
-        m.min_distance_m
+        m.hand.min_distance_m
     );
+    assert_eq!(m.robot_caused, 0, "never into the body: {m:?}");
     assert!(m.t_stop_s.is_some(), "the robot stopped for the hand");
     assert!(r.trace.iter().any(|t| t.alpha == 0.0));
     assert!(m.task_time_s > m.nominal_task_time_s + 1.0, "it waited");
@@ -117,6 +118,9 @@ fn json_output_has_exactly_the_documented_keys() {
     let mut want = vec![
         "rho",
         "encounters",
+        "contacts",
+        "contact",
+        "hand",
         "robot_caused",
         "delta_l",
         "t_stop_s",
@@ -309,7 +313,19 @@ fn off_path(run: &sim::SimRun, p: &nalgebra::Vector3<f64>) -> f64 {
 }
 
 fn run_with(name: &str, sets: &[(&str, f64)]) -> sim::SimRun {
+    run_model(name, sets, true)
+}
+
+/// [`run_with`] with the body inferred around the hand (`body`) or the hand alone and no tool,
+/// as before the body model (the behaviour of the hand-only rules; the body is judged either
+/// way).
+fn run_model(name: &str, sets: &[(&str, f64)], body: bool) -> sim::SimRun {
     let (mut sc, dir) = scenario(name);
+    sc.cell.operator.infer_body = body;
+    if !body {
+        // As before the body model: no tool either.
+        sc.cell.robot.tool = nodes::cell::ToolKind::None;
+    }
     let sets: Vec<(String, f64)> = sets.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     launch::harness::tune::apply(&mut sc.cell.planner, &sets).unwrap();
     let opts = SimOptions {
@@ -326,21 +342,28 @@ fn demo() -> (Scenario, std::path::PathBuf) {
 
 #[test]
 fn the_path_bends_round_a_resting_hand_and_the_robot_passes_without_stopping() {
-    // The demo of `hrc up`: a hand resting 9 cm in front of the middle of the path.
+    // The demo of `hrc up`: a hand resting 9 cm in front of the middle of the path. With the
+    // body inferred around it the robot never moves into the person; the bending round the
+    // hand is the hand-only model's (`[operator] infer_body = false`).
     let (sc, dir) = demo();
     let opts = SimOptions {
         trace_every: 1,
         ..SimOptions::default()
     };
+    let body = sim::run(&sc, &dir, &opts).unwrap().metrics;
+    assert!(body.completed && body.limit_violations == 0, "{body:?}");
+    assert_eq!(body.robot_caused, 0, "{body:?}");
+    let mut sc = sc;
+    sc.cell.operator.infer_body = false;
     let r = sim::run(&sc, &dir, &opts).unwrap();
     let m = &r.metrics;
-    assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
+    assert!(m.completed && m.limit_violations == 0, "{m:?}");
     assert!(m.flange.min_distance_m.unwrap() >= 0.14, "{:?}", m.flange);
     assert!(
-        m.min_distance_m.unwrap() >= 0.05,
+        m.hand.min_distance_m.unwrap() >= 0.05,
         "clear of the whole arm: {m:?}"
     );
-    assert_eq!((m.robot_caused, m.flange.robot_caused), (0, 0));
+    assert_eq!((m.hand.robot_caused, m.flange.robot_caused), (0, 0));
     let near: Vec<&sim::TraceRow> = r
         .trace
         .iter()
@@ -453,11 +476,20 @@ fn longest_run(trace: &[sim::TraceRow], f: impl Fn(&sim::TraceRow) -> bool) -> u
 
 #[test]
 fn a_hand_passing_through_the_robot_moves_it_out_of_the_way_and_back() {
-    // A dart (1.9 m/s) onto the robot before it has left the start of the task.
-    let r = run_with("20_dart_still_start.toml", &[]);
+    // A dart (1.9 m/s) onto the robot before it has left the start of the task: evasion (A6,
+    // off by default since the body model) on the hand alone.
+    let r = run_model(
+        "20_dart_still_start.toml",
+        &[("avoidance.evade", 1.0)],
+        false,
+    );
     let m = &r.metrics;
     assert!(m.completed && m.limit_violations == 0, "{m:?}");
-    assert_eq!((m.robot_caused, m.flange.robot_caused), (0, 0), "{m:?}");
+    assert_eq!(
+        (m.hand.robot_caused, m.flange.robot_caused),
+        (0, 0),
+        "{m:?}"
+    );
     // The largest step aside is across the hand's motion, taken while the robot barely moves
     // along its path.
     let i = (1..r.trace.len())
@@ -477,19 +509,29 @@ fn a_hand_passing_through_the_robot_moves_it_out_of_the_way_and_back() {
     assert!(along < 0.5, "across the hand's motion: cos {along}");
     assert!(r.trace.last().unwrap().offset.norm() < 1e-6, "and back");
     // Without evasion the same hand comes 5 cm nearer the flange, and the arm closes in on it.
-    let still = run_with("20_dart_still_start.toml", &[("avoidance.evade", 0.0)]);
+    let still = run_model(
+        "20_dart_still_start.toml",
+        &[("avoidance.evade", 0.0)],
+        false,
+    );
     let (with, without) = (
         m.flange.min_distance_m.unwrap(),
         still.metrics.flange.min_distance_m.unwrap(),
     );
     assert!(with > without + 0.04, "{with} vs {without}");
-    assert!(still.metrics.robot_caused > 0, "{:?}", still.metrics);
+    assert!(still.metrics.hand.robot_caused > 0, "{:?}", still.metrics);
 }
 
 #[test]
 fn a_tool_on_the_flange_is_part_of_the_arm() {
     // A hand resting 7 cm below the path; the robot carries a 0.2 m tool pointing down.
-    let (plain, dir) = scenario("26_rest_7cm_below.toml");
+    let (mut plain, dir) = scenario("26_rest_7cm_below.toml");
+    plain.cell.robot = nodes::cell::RobotCell {
+        tool: nodes::cell::ToolKind::None,
+        ..Default::default()
+    };
+    // The hand alone: the subject is the tool's capsule against the hand.
+    plain.cell.operator.infer_body = false;
     let mut tooled = plain.clone();
     tooled.cell.robot = nodes::cell::RobotCell::custom(0.2, 0.04);
     tooled.validate().unwrap();
@@ -509,13 +551,13 @@ fn a_tool_on_the_flange_is_part_of_the_arm() {
     assert!(!tool_nearest(&a), "no tool: never the nearest capsule");
     assert!(tool_nearest(&b), "the tool comes nearest the hand");
     let (ga, gb) = (
-        a.metrics.min_distance_m.unwrap(),
-        b.metrics.min_distance_m.unwrap(),
+        a.metrics.hand.min_distance_m.unwrap(),
+        b.metrics.hand.min_distance_m.unwrap(),
     );
     assert!(gb < ga - 0.01, "the tool is nearer the hand: {gb} vs {ga}");
     // The planner and the bridge see it too: clear of it, and every pass done.
     assert!(
-        gb >= 0.0 && b.metrics.completed && b.metrics.robot_caused == 0,
+        gb >= 0.0 && b.metrics.completed && b.metrics.hand.robot_caused == 0,
         "{:?}",
         b.metrics
     );
@@ -531,15 +573,20 @@ fn the_arm_rule_stops_the_forearm_short_of_a_hand_the_flange_never_nears() {
     assert!(arm.len() >= 6);
     let mut unsafe_without = 0;
     for (path, sc) in arm {
+        // The hand alone (the arm rule's subject; the body model is judged elsewhere).
+        let mut sc = sc.clone();
+        sc.cell.operator.infer_body = false;
+        let sc = &sc;
         let dir = path.parent().unwrap();
         let r = sim::run(sc, dir, &SimOptions::default()).unwrap();
         let m = &r.metrics;
-        assert!(
-            m.completed && r.passed && m.limit_violations == 0,
-            "{}: {m:?}",
+        assert!(m.completed && m.limit_violations == 0, "{}: {m:?}", sc.name);
+        assert_eq!(
+            (m.hand.rho, m.hand.robot_caused),
+            (Some(1.0), 0),
+            "{}",
             sc.name
         );
-        assert_eq!((m.rho, m.robot_caused), (Some(1.0), 0), "{}", sc.name);
         let mut off = sc.clone();
         let flange_only = [
             ("avoidance.arm".into(), 0.0),
@@ -547,7 +594,7 @@ fn the_arm_rule_stops_the_forearm_short_of_a_hand_the_flange_never_nears() {
         ];
         launch::harness::tune::apply(&mut off.cell.planner, &flange_only).unwrap();
         let o = sim::run(&off, dir, &SimOptions::default()).unwrap().metrics;
-        if o.rho.is_some_and(|r| r < 1.0) && o.robot_caused > 0 {
+        if o.hand.rho.is_some_and(|r| r < 1.0) && o.hand.robot_caused > 0 {
             unsafe_without += 1;
         }
     }

@@ -272,7 +272,9 @@ mod tests {
                 "pass_time_s",
             ),
             (
-                format!("{base}\n[robot]\ntool = \"custom\"\ntool_length_m = 0.9\ntool_radius_m = 0.05\n"),
+                format!(
+                    "{base}\n[robot]\ntool = \"custom\"\ntool_length_m = 0.9\ntool_radius_m = 0.05\n"
+                ),
                 "robot.tool_length_m",
             ),
             (format!("{base}\n[planner]\nxi = 2\n"), "planner.xi"),

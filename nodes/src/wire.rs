@@ -154,6 +154,18 @@ mod tests {
         assert_eq!(e2.velocity, e.velocity);
         assert_eq!(e2.n_predictions, 2);
         assert_eq!(e2.predictions[1], e.predictions[1]);
+        // The person's capsules travel whole; a corrupt one is dropped on reception.
+        e.body = body::infer::Operator::default().infer(&e.mean, &e.velocity, 0.0);
+        let mut m = estimate_to_msg(&e);
+        assert_eq!(m.n_capsules as usize, e.body.len());
+        assert_eq!(estimate_from_msg(&m).body, e.body);
+        m.capsules[1].radius = f64::NAN;
+        m.capsules[2].part = 99;
+        let b = body_from_msg(&m);
+        assert_eq!(b.len(), e.body.len() - 2);
+        assert!(b.capsules().iter().all(|c| c.is_finite()));
+        m.n_capsules = 1000; // a count beyond the array is bounded
+        assert!(body_from_msg(&m).len() <= msgs::MAX_BODY_CAPSULES);
         for m in [
             Mode::Tracking,
             Mode::StaleSetpoint,

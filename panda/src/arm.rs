@@ -307,7 +307,14 @@ impl ArmPose {
     /// The arm's closest point to a body capsule (surface to surface: the gap is less both
     /// radii).
     pub fn closest_capsule(&self, c: &body::Capsule) -> CapsuleContact {
-        let mut best = (f64::INFINITY, 0, 0.0, 0.0, Vector3::zeros(), Vector3::zeros());
+        let mut best = (
+            f64::INFINITY,
+            0,
+            0.0,
+            0.0,
+            Vector3::zeros(),
+            Vector3::zeros(),
+        );
         for (k, (a, b)) in self.segments.iter().enumerate() {
             let (s, t, x, y) = body::geometry::closest_segments(a, b, &c.a, &c.b);
             let g = (y - x).norm() - self.radius[k];
@@ -402,5 +409,37 @@ mod tests {
         assert_eq!(c.link, 4);
         assert!((c.gap - (0.2 - 0.06 - 0.04)).abs() < 1e-12, "{c:?}");
         assert!((c.surface_point - (flange - Vector3::new(0.0, 0.0, 0.06))).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_capsule_is_measured_along_its_whole_axis() {
+        let q = Joints::from_row_slice(&Q_HOME);
+        let arm = ArmModel::default().place(&q);
+        // A degenerate capsule is the sphere of `closest`.
+        for p in [
+            Vector3::new(0.5, 0.2, 0.3),
+            Vector3::new(0.1, -0.3, 0.6),
+            arm.segments[2].0 + Vector3::new(0.0, 0.2, 0.0),
+        ] {
+            let a = arm.closest(&p, 0.05);
+            let b = arm.closest_capsule(&body::Capsule::new(body::Part::Head, p, p, 0.05));
+            assert_eq!(a.link, b.arm.link);
+            assert!((a.gap - b.arm.gap).abs() < 1e-12, "{a:?} {b:?}");
+        }
+        // A forearm lying across the robot's forearm, its ends 0.3 m away, overlaps it.
+        let mid = arm.segment_point(2, 0.5);
+        let (a, b) = arm.segments[2];
+        let side = (b - a).cross(&Vector3::z()).normalize();
+        let n = (b - a).cross(&side).normalize();
+        let c = body::Capsule::new(
+            body::Part::RightForearm,
+            mid + side * 0.3 + n * 0.05,
+            mid - side * 0.3 + n * 0.05,
+            0.045,
+        );
+        let k = arm.closest_capsule(&c);
+        assert_eq!(k.arm.link, 2);
+        assert!((k.arm.gap - (0.05 - 0.08 - 0.045)).abs() < 1e-9, "{k:?}");
+        assert!((k.body_s - 0.5).abs() < 1e-6);
     }
 }

@@ -45,13 +45,43 @@ fn obstacles(k: usize) -> Vec<ObstaclePoint> {
         .collect()
 }
 
+/// The estimate and its predictions (`k`) and the person's body inferred around it (`body`
+/// capsules of the cell's default operator: up to 12).
+fn with_body(k: usize, body: usize) -> Vec<ObstaclePoint> {
+    let mut obs = obstacles(k);
+    let inferred = body::infer::Operator::default().infer(&obs[0].mean, &obs[0].velocity, 0.0);
+    for c in inferred.capsules().iter().take(body) {
+        obs.push(ObstaclePoint {
+            mean: c.a,
+            velocity: c.velocity,
+            horizon_s: 0.0,
+            capsule: Some(planner::BodySegment {
+                end: c.b,
+                radius: c.radius,
+            }),
+            ..obs[0]
+        });
+    }
+    obs
+}
+
 fn bench_one(c: &mut Criterion, group: &str, n: usize, k: usize) {
     bench_with(c, group, n, k, None);
 }
 
 fn bench_with(c: &mut Criterion, group: &str, n: usize, k: usize, joints: Option<[f64; 7]>) {
+    bench_obs(c, group, n, obstacles(k), joints, &format!("n{n}_obs{k}"));
+}
+
+fn bench_obs(
+    c: &mut Criterion,
+    group: &str,
+    n: usize,
+    obs: Vec<ObstaclePoint>,
+    joints: Option<[f64; 7]>,
+    name: &str,
+) {
     let mut p = Planner::new(PlannerConfig::default(), task(n)).unwrap();
-    let obs = obstacles(k);
     let robot = RobotInput {
         ee_position: None,
         joints,
@@ -61,14 +91,11 @@ fn bench_with(c: &mut Criterion, group: &str, n: usize, k: usize, joints: Option
     }
     let mut g = c.benchmark_group(group);
     let arm = if joints.is_some() { "_arm" } else { "" };
-    g.bench_function(
-        BenchmarkId::from_parameter(format!("n{n}_obs{k}{arm}")),
-        |b| {
-            b.iter(|| {
-                black_box(p.step(black_box(&obs), &robot, 1e-3).unwrap().alpha);
-            })
-        },
-    );
+    g.bench_function(BenchmarkId::from_parameter(format!("{name}{arm}")), |b| {
+        b.iter(|| {
+            black_box(p.step(black_box(&obs), &robot, 1e-3).unwrap().alpha);
+        })
+    });
     g.finish();
 }
 
@@ -77,6 +104,19 @@ fn planner_step(c: &mut Criterion) {
     bench_one(c, "planner_step", 7, 5);
     bench_with(c, "planner_step", 7, 5, Some(panda::Q_HOME));
     bench_one(c, "planner_step", 64, 8);
+    // The hand and its 8 predictions with 10 and 12 body capsules, the whole arm (7 capsules
+    // with the tool): the body model's cost.
+    for body in [10, 12] {
+        let name = format!("n7_obs9_body{body}");
+        bench_obs(
+            c,
+            "planner_step",
+            7,
+            with_body(9, body),
+            Some(panda::Q_HOME),
+            &name,
+        );
+    }
 }
 
 fn scaling(c: &mut Criterion) {

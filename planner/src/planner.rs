@@ -296,7 +296,9 @@ impl Planner {
                 .chain([&o.horizon_s, &o.age_s])
                 .all(|v| v.is_finite())
                 || o.capsule.is_some_and(|c| {
-                    !(c.end.iter().all(|v| v.is_finite()) && c.radius.is_finite() && c.radius >= 0.0)
+                    !(c.end.iter().all(|v| v.is_finite())
+                        && c.radius.is_finite()
+                        && c.radius >= 0.0)
                 })
                 || o.horizon_s < 0.0
                 || o.age_s < 0.0

@@ -56,7 +56,35 @@ fn exercise(cfg: PlannerConfig) {
             capsule: None,
         }
     };
-    let mut obstacles = [point(0, 0), point(1, 0), point(2, 0), point(3, 0)];
+    // The hand's estimate and predictions, and two capsules of the body behind it (a forearm
+    // and the torso).
+    let body = |i: usize, k: usize| {
+        let h = point(0, i);
+        let (end, radius) = if k == 0 {
+            (h.mean + Vector3::new(0.27, 0.0, 0.05), 0.065)
+        } else {
+            (Vector3::new(1.05, 0.0, 0.5), 0.17)
+        };
+        let start = if k == 0 {
+            h.mean
+        } else {
+            Vector3::new(1.05, 0.0, 0.0)
+        };
+        ObstaclePoint {
+            mean: start,
+            horizon_s: 0.0,
+            capsule: Some(planner::BodySegment { end, radius }),
+            ..h
+        }
+    };
+    let mut obstacles = [
+        point(0, 0),
+        point(1, 0),
+        point(2, 0),
+        point(3, 0),
+        body(0, 0),
+        body(0, 1),
+    ];
     let mut ee = p.last().position;
     // Warm up: the first step with a new dt builds the discretisation.
     p.step(
@@ -73,7 +101,7 @@ fn exercise(cfg: PlannerConfig) {
     for i in 0..12_000 {
         // Hand present, then gone, then present again; a pass reversal on the way; a bad input.
         for (k, o) in obstacles.iter_mut().enumerate() {
-            *o = point(k, i);
+            *o = if k < 4 { point(k, i) } else { body(i, k - 4) };
         }
         let obs: &[ObstaclePoint] = if (3000..6000).contains(&i) {
             &[]

@@ -270,7 +270,9 @@ impl Bridge {
             }
             None => {
                 let model = ArmModel::with(self.cfg.tool);
-                self.cfg.ssm.evaluate_body_robot(b, &model, None, None, p, v)
+                self.cfg
+                    .ssm
+                    .evaluate_body_robot(b, &model, None, None, p, v)
             }
         })
     }
@@ -319,7 +321,6 @@ impl Bridge {
             })
             .min_by(|x, y| x.0.total_cmp(&y.0))?;
         (e.norm() > 1e-9 && d < self.cfg.guard_m).then(|| e.normalize())
-
     }
 
     fn accept(&mut self, sp: &SetpointIn) {

@@ -325,6 +325,38 @@ mod tests {
     }
 
     #[test]
+    fn the_person_is_the_nearest_of_their_capsules() {
+        let c = SsmConfig::default();
+        let q = Joints::from_row_slice(&panda::Q_HOME);
+        let arm = panda::arm::ArmModel::default().place(&q);
+        let v = Vector3::new(0.0, 0.2, 0.0);
+        // The hand 1.2 m away; the forearm behind it crosses 0.10 m from the robot's forearm.
+        let hand = Vector3::new(1.4, 0.0, 0.4);
+        let mid = arm.segment_point(2, 0.5) + Vector3::new(0.0, 0.10 + 0.08 + 0.045, 0.0);
+        let mut person = c.hand_body(&hand);
+        person.push(body::Capsule::new(
+            body::Part::RightForearm,
+            mid + Vector3::new(0.15, 0.0, 0.0),
+            mid - Vector3::new(0.15, 0.0, 0.0),
+            0.045,
+        ));
+        let hand_only = c.evaluate_body_arm(&c.hand_body(&hand), &arm, None, &v);
+        let whole = c.evaluate_body_arm(&person, &arm, None, &v);
+        assert!(!hand_only.protective_stop && hand_only.speed_scale == 1.0);
+        assert!((whole.separation - 0.10).abs() < 1e-9, "{whole:?}");
+        assert!(whole.protective_stop, "{whole:?}");
+        // No capsule: free.
+        let none = c.evaluate_body_arm(&Body::EMPTY, &arm, None, &v);
+        assert!(none.speed_scale == 1.0 && !none.protective_stop);
+        // Without joints the flange's sphere against the capsules.
+        let model = panda::arm::ArmModel::default();
+        let flange = arm.segments[4].1;
+        let near = c.hand_body(&(flange + Vector3::new(0.0, 0.0, -0.2)));
+        let v = c.evaluate_body_robot(&near, &model, None, None, &flange, &Vector3::zeros());
+        assert!((v.separation - (0.2 - 0.04 - model.flange_radius())).abs() < 1e-9);
+    }
+
+    #[test]
     fn far_hand_is_free_near_hand_stops() {
         let c = SsmConfig::default();
         let v = Vector3::new(0.3, 0.0, 0.0);

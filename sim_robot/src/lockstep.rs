@@ -358,10 +358,9 @@ impl<'a> Engine<'a> {
                 let mut truth = crate::processes::cell::truth_msg(
                     now,
                     t,
-                    hand_now,
+                    person.as_ref(),
                     &ee,
                     &q,
-                    person.as_ref(),
                     hand_window.is_none_or(|w| t > w.1),
                     finish.settled(t),
                 );

@@ -93,6 +93,23 @@ pub struct ContactDetail {
     /// Fastest the robot's closest point moved towards the person within 0.02 m of them
     /// (m/s; `null` if never).
     pub max_closing_speed_mps: Option<f64>,
+    /// The first time the robot moved into the person (`null` if never).
+    pub first_robot_caused: Option<CausedAt>,
+}
+
+/// When and where the robot first moved into the person.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CausedAt {
+    /// Run time (s).
+    pub t_s: f64,
+    /// The gap then (m).
+    pub gap_m: f64,
+    /// The body part.
+    pub part: &'static str,
+    /// The robot capsule.
+    pub robot_capsule: &'static str,
+    /// The robot point's speed towards the person (m/s).
+    pub speed_mps: f64,
 }
 
 /// Metrics of one run; serialises to exactly the keys `hrc sim --json` prints. The top-level
@@ -257,7 +274,7 @@ impl EncounterCounter {
 
 /// Compute times of controller steps in bounded memory: an HDR histogram (1 %) for the
 /// percentiles, and the running sums for the mean and deviation.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct ComputeStats {
     hist: hdrhistogram::Histogram<u32>,
     n: u64,
@@ -275,6 +292,17 @@ impl Default for ComputeStats {
             sum_us: 0.0,
             sum_sq_us: 0.0,
         }
+    }
+}
+
+impl std::fmt::Debug for ComputeStats {
+    /// A summary (the histogram's buckets would fill a test's failure message).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ComputeStats")
+            .field("n", &self.len())
+            .field("p50_us", &self.quantile_us(0.5))
+            .field("p99_us", &self.quantile_us(0.99))
+            .finish()
     }
 }
 
@@ -541,7 +569,9 @@ impl MetricsBuilder {
                     })
                     .min_by(|x, y| x.0.total_cmp(&y.0))
                     .expect("a body has a capsule");
-                let v = velocity.filter(|_| n.norm() > 0.0).map(|v| v.dot(&n.normalize()));
+                let v = velocity
+                    .filter(|_| n.norm() > 0.0)
+                    .map(|v| v.dot(&n.normalize()));
                 self.body_observe(gap, part, panda::arm::FLANGE_CAPSULE, v);
             }
         }
@@ -554,6 +584,15 @@ impl MetricsBuilder {
         {
             let m = self.contact.max_closing_speed_mps.get_or_insert(v);
             *m = m.max(v);
+            if v > ROBOT_CAUSED_MPS && self.contact.first_robot_caused.is_none() {
+                self.contact.first_robot_caused = Some(CausedAt {
+                    t_s: self.time,
+                    gap_m: gap,
+                    part: part.name(),
+                    robot_capsule: self.model.capsules[link].name,
+                    speed_mps: v,
+                });
+            }
         }
         let was_caused = self.body.robot_caused;
         self.body.observe(gap, approach);
@@ -776,7 +815,11 @@ mod tests {
         }
         assert_eq!(m.finish(None, 7.0).robot_caused, 0);
         let f = fast.finish(None, 1.0);
-        assert_eq!((f.encounters, f.robot_caused), (1, 0), "closest 0.111 m");
+        assert_eq!(
+            (f.hand.encounters, f.hand.robot_caused),
+            (1, 0),
+            "closest 0.111 m"
+        );
     }
 
     #[test]
@@ -813,5 +856,66 @@ mod tests {
         assert_eq!(r.stop_times.len(), 1);
         assert!((r.t_stop_s.unwrap() - 0.2).abs() < 1e-12);
         assert!(!r.completed);
+    }
+
+    #[test]
+    fn the_body_is_judged_apart_from_its_hand() {
+        let path = [Vector3::zeros(), Vector3::x()];
+        let q0 = panda::Q_HOME;
+        let arm = ArmModel::default().place(&Joints::from_row_slice(&q0));
+        // The hand (marker) far from the arm; the person's torso where the forearm's end will
+        // be after joint 1 turns 1 rad at 0.5 rad/s.
+        let p = arm.segment_point(2, 0.9);
+        let torso_at = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), 1.0) * p;
+        let hand = Vector3::new(1.5, 0.0, 0.5);
+        let mut person = Body::EMPTY;
+        person.push(body::Capsule::new(
+            body::Part::Torso,
+            torso_at - Vector3::z() * 0.2,
+            torso_at + Vector3::z() * 0.2,
+            0.15,
+        ));
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        let mut q = q0;
+        for k in 0..2000 {
+            let a = arm_at(&mut q, k as f64 * 1e-3 * 0.5);
+            m.tick(k as f64 * 1e-3, &a, Some(&q), Some(&hand), Some(&person));
+        }
+        let r = m.finish(None, 1.0);
+        // The hand saw nothing; the body was struck by the moving arm.
+        assert_eq!(r.hand.encounters, 0);
+        assert_eq!(
+            (r.encounters, r.contacts, r.robot_caused),
+            (1, 1, 1),
+            "{r:?}"
+        );
+        assert_eq!(r.contact.by_part.get("torso"), Some(&1));
+        assert_eq!(r.contact.robot_caused_contacts, 1);
+        assert!(r.contact.max_closing_speed_mps.unwrap() > ROBOT_CAUSED_MPS);
+        assert!(!r.safe());
+
+        // The person's forearm moving into the arm at rest: a contact, not robot-caused.
+        let mut m = MetricsBuilder::new(&path, 1.0, 1.0);
+        let ee = arm.segments[4].1;
+        let mid = arm.segment_point(2, 0.5);
+        for k in 0..600 {
+            let off = Vector3::new(0.0, 0.4 - 0.001 * k as f64, 0.0);
+            let mut b = Body::EMPTY;
+            b.push(body::Capsule::new(
+                body::Part::RightForearm,
+                mid + off + Vector3::x() * 0.15,
+                mid + off - Vector3::x() * 0.15,
+                0.045,
+            ));
+            m.tick(k as f64 * 1e-3, &ee, Some(&q0), Some(&hand), Some(&b));
+        }
+        let r = m.finish(None, 1.0);
+        assert_eq!(
+            (r.encounters, r.contacts, r.robot_caused),
+            (1, 1, 0),
+            "{r:?}"
+        );
+        assert_eq!(r.contact.by_part.get("right_forearm"), Some(&1));
+        assert!(r.safe());
     }
 }

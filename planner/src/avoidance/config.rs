@@ -25,7 +25,9 @@ pub struct AvoidanceConfig {
     pub unseen_region: bool,
     /// A5: eq. (5)'s repulsion across a moving hand's motion instead of away from it.
     pub across: bool,
-    /// A6: step out of the hand's predicted path.
+    /// A6: step out of the hand's predicted path. Off by default: with the person's body
+    /// measured, stepping aside from the hand's path moved the arm into the person in 8 of 105
+    /// runs of the default suite where holding still did not (`docs/design.md` §11).
     pub evade: bool,
     /// A7: bend round a still hand that is off the path.
     pub bypass: bool,
@@ -104,6 +106,10 @@ pub struct AvoidanceConfig {
     pub guard_horizon_s: f64,
     /// A9, A10: radius of the hand's sphere for the whole-arm rules (m).
     pub hand_radius_m: f64,
+    /// A10: while the person's body (its capsules as the rules see them, with their
+    /// uncertainty; not the hand's point alone) is within this gap of the arm, the command holds still (m; released 0.02 m further):
+    /// a person touching the robot finds it at rest, not moving away or back.
+    pub contact_hold_m: f64,
     /// A9: the arm must be able to stop before the gap between the hand's sphere and its
     /// capsules falls below this (m): the flange rule's `stop_distance_m` less the hand's and
     /// the flange capsule's radii, so both rules agree for a hand at the flange.
@@ -128,7 +134,7 @@ impl Default for AvoidanceConfig {
             stop_rule: true,
             unseen_region: true,
             across: true,
-            evade: true,
+            evade: false,
             bypass: true,
             guard: true,
             arm: true,
@@ -160,6 +166,7 @@ impl Default for AvoidanceConfig {
             trigger_m: 0.18,
             guard_m: 0.14,
             guard_horizon_s: 0.1,
+            contact_hold_m: 0.02,
             hand_radius_m: panda::arm::HAND_RADIUS_M,
             arm_stop_gap_m: 0.04,
             arm_decel_ratio_min: 0.05,
@@ -265,6 +272,7 @@ impl AvoidanceConfig {
             ("side_hysteresis_m", self.side_hysteresis_m),
             ("box_margin_m", self.box_margin_m),
             ("guard_horizon_s", self.guard_horizon_s),
+            ("contact_hold_m", self.contact_hold_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(f, format!("must be a finite number >= 0, got {v}")));

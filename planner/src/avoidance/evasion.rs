@@ -100,6 +100,23 @@ fn closest_approach(x: &Vector3<f64>, h: &HandPoint, horizon: f64) -> Option<(Ve
     Some((h.mean + h.velocity * tau, tau))
 }
 
+/// How far the flange at `x` is from the nearest body capsule among `person` (beyond each
+/// one's inflated radius, m; infinite without a capsule).
+fn body_clearance(x: &Vector3<f64>, person: &[HandPoint]) -> f64 {
+    person
+        .iter()
+        .filter(|p| p.capsule)
+        .map(|p| (p.nearest(x) - x).norm() - p.radius)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Whether moving the flange from `x` to `goal` keeps it clear of the body: no nearer to it
+/// than it is, or at least `clear` from it.
+fn keeps_clear(x: &Vector3<f64>, goal: &Vector3<f64>, person: &[HandPoint], clear: f64) -> bool {
+    let to = body_clearance(goal, person);
+    to >= clear || to >= body_clearance(x, person) - 1e-9
+}
+
 impl Evasion {
     /// The offset's new target for the robot's path point `c` with the offset now in force,
     /// from the hand's estimate `hand` (`None`: no hand); `evade` and `bypass ∈ [0, 1]` scale
@@ -107,12 +124,17 @@ impl Evasion {
     /// that is off). Evasion starts when the hand's predicted straight path comes
     /// within `trigger_m` of the commanded point and lasts while it comes within `clear_m`;
     /// then the target is back on the path (the guard keeps the return from closing in on a
-    /// hand that stopped nearby).
+    /// hand that stopped nearby). Neither steps towards the person's body (`person`: its
+    /// capsules, `docs/design.md` §11): a side that would bring the flange nearer the body, and
+    /// within `clear_m` of it, is not taken; with no side left the robot does not step aside
+    /// (the stopping rules and guards hold it).
+    #[allow(clippy::too_many_arguments)]
     pub fn retarget(
         &mut self,
         c: &Vector3<f64>,
         tangent: &Vector3<f64>,
         hand: Option<&HandPoint>,
+        person: &[HandPoint],
         (evade, bypass): (f64, f64),
         cfg: &AvoidanceConfig,
         ws: &Workspace,
@@ -133,7 +155,7 @@ impl Evasion {
         };
         if h.velocity.norm() <= cfg.min_hand_speed_mps {
             if bypass > 0.0 {
-                self.bypass(c, tangent, h, bypass, cfg, ws);
+                self.bypass(c, tangent, h, person, bypass, cfg, ws);
             }
             return;
         }
@@ -174,19 +196,27 @@ impl Evasion {
             let by_then = (side + travel.min(step.min(room)) * across).abs();
             (goal, by_then)
         };
+        let clear_body = cfg.clear_m * strength;
         let n = if was {
             across(&(self.direction - v * self.direction.dot(&v)), &v)
         } else {
             let n = across(&(x - q), &v);
-            let (_, own) = plan(n);
-            let (_, other) = plan(-n);
-            if other > own + cfg.side_hysteresis_m {
+            let (g_own, own) = plan(n);
+            let (g_other, other) = plan(-n);
+            let own_ok = keeps_clear(&x, &g_own, person, clear_body);
+            let other_ok = keeps_clear(&x, &g_other, person, clear_body);
+            if (other_ok && !own_ok) || (other_ok == own_ok && other > own + cfg.side_hysteresis_m)
+            {
                 -n
             } else {
                 n
             }
         };
         let (goal, _) = plan(n);
+        if !keeps_clear(&x, &goal, person, clear_body) {
+            // Both sides lead into the body: stay (the stopping rules and guards hold it).
+            return;
+        }
         let mut t = goal - c;
         if t.norm() > cfg.max_offset_m {
             t *= cfg.max_offset_m / t.norm();
@@ -203,11 +233,13 @@ impl Evasion {
     /// path, by what that clearance needs at the point's distance along the path from the hand
     /// (`sqrt(clear² − along²) − across`, 0 once the point is `clear` along the path from it),
     /// within the box. A hand on the path is not bypassed: the robot waits for it.
+    #[allow(clippy::too_many_arguments)]
     fn bypass(
         &mut self,
         c: &Vector3<f64>,
         tangent: &Vector3<f64>,
         h: &HandPoint,
+        person: &[HandPoint],
         strength: f64,
         cfg: &AvoidanceConfig,
         ws: &Workspace,
@@ -235,7 +267,11 @@ impl Evasion {
         let step = step
             .min(ws.room_along(c, &n, cfg.box_margin_m))
             .min(cfg.max_offset_m);
-        // Never less than the offset in force along n (the return waits for the hold).
+        // Never less than the offset in force along n (the return waits for the hold); never
+        // round the hand into the arm behind it.
+        if !keeps_clear(&(c + self.offset), &(c + n * step), person, clear) {
+            return;
+        }
         if step > self.target.dot(&n) {
             self.target = n * step;
             self.direction = n;

@@ -12,13 +12,15 @@ use super::stopping::HandPoint;
 /// by its uncertainty) faster than the speed from which it can stop, braking at `decel`,
 /// before `guard_m` from it: inside `guard_m` it never closes in at all. The excess of the
 /// velocity towards each point is removed (the motion across is kept, so the command slides
-/// round a hand near its path). Returns the velocity removed.
+/// round a hand near its path). A body capsule closing in is met where it will be after
+/// `reaction_s`. Returns the velocity removed.
 pub fn guard<'a>(
     hand: impl IntoIterator<Item = &'a HandPoint>,
     x: &Vector3<f64>,
     v: &mut Vector3<f64>,
     guard_m: f64,
     decel: f64,
+    reaction_s: f64,
 ) -> Vector3<f64> {
     let start = *v;
     for h in hand {
@@ -28,7 +30,8 @@ pub fn guard<'a>(
             continue;
         }
         let u = e / dist;
-        let allowed = panda::stopping_speed(dist - h.radius - guard_m, decel, 0.0);
+        let free = dist - h.radius - guard_m - h.closing(&u, reaction_s);
+        let allowed = panda::stopping_speed(free, decel, 0.0);
         let toward = v.dot(&u);
         if toward > allowed {
             *v -= u * (toward - allowed);
@@ -61,8 +64,9 @@ pub fn arm_guard<'a>(
         if gn < 1e-9 {
             continue;
         }
-        let allowed =
-            panda::stopping_speed(c.gap - h.radius - gap_m, cfg.brake_decel_mps2 * gn, 0.0);
+        // A body capsule closing in is met where it will be after the reaction time.
+        let gap = c.gap - h.radius - gap_m - h.closing(&c.normal, cfg.reaction_s);
+        let allowed = panda::stopping_speed(gap, cfg.brake_decel_mps2 * gn, 0.0);
         let toward = g.dot(v);
         if toward > allowed {
             *v -= g * ((toward - allowed) / (gn * gn));

@@ -17,7 +17,7 @@
 //! | A7 | `bypass` | post-stage | a still hand beside the path is passed at `clear_m` |
 //! | A8 | `guard` | post-stage | the command never closes in faster than it could stop before `guard_m` ([`guard`]) |
 //! | A9 | `arm` | post-stage | the stopping-distance rule for the whole arm's closest point |
-//! | A10 | `arm_guard` | post-stage | the guard for the whole arm's closest point |
+//! | A10 | `arm_guard` | post-stage | the guard for the whole arm's closest point, and the hold while the person is at the arm |
 //!
 //! With `xi` the rules follow the paper's split: the stopping rules are time scaling (blended by
 //! eq. 10b like `alpha_hat`), evasion, bypass and the guards' offsets are deformation (scaled by
@@ -55,6 +55,8 @@ pub struct Avoidance {
     /// The arm at this step's measured joints and its elbow-held rate map, when a whole-arm
     /// rule applies (set by [`Self::separation`], used by [`Self::command`]).
     arm_now: Option<(ArmPose, Matrix6x3<f64>)>,
+    /// Holding still for a person at the arm (A10's contact hold).
+    holding: bool,
 }
 
 impl Avoidance {
@@ -68,6 +70,7 @@ impl Avoidance {
             arm_model: ArmModel::default(),
             workspace: Workspace::default(),
             arm_now: None,
+            holding: false,
         }
     }
 
@@ -240,6 +243,12 @@ impl Avoidance {
         (alpha_flange.min(alpha_arm), alpha_arm)
     }
 
+    /// Whether the command holds still for a person at the arm (A10's contact hold).
+    #[inline]
+    pub fn holding(&self) -> bool {
+        self.holding
+    }
+
     /// Whether the rules see a hand this step (after [`Self::prepare`]).
     #[inline]
     pub fn sees_hand(&self) -> bool {
@@ -272,6 +281,36 @@ impl Avoidance {
         if !av.enabled || share == 0.0 {
             return (c, v, a);
         }
+        // A10's contact hold: the person's body (its capsules; none with the hand alone) at
+        // the arm finds it still (the command stays where it was; the offset absorbs the
+        // curve's motion, so the release is continuous).
+        if let Some((pose, _)) = &self.arm_now
+            && av.on(Rule::ArmGuard)
+        {
+            let gap = self
+                .hand
+                .iter()
+                .filter(|h| h.horizon_s == 0.0 && h.capsule)
+                .map(|h| {
+                    pose.closest_capsule(&h.as_capsule(av.hand_radius_m))
+                        .arm
+                        .gap
+                        - h.radius
+                })
+                .fold(f64::INFINITY, f64::min);
+            let release = if self.holding { 0.02 } else { 0.0 };
+            self.holding = gap < av.contact_hold_m + release;
+            if self.holding {
+                let e = &mut self.evasion;
+                e.offset = prev - c;
+                e.velocity = -v;
+                e.acceleration = -a;
+                e.target = e.offset;
+                return (*prev, Vector3::zeros(), Vector3::zeros());
+            }
+        } else {
+            self.holding = false;
+        }
         let now = self
             .hand
             .iter()
@@ -284,7 +323,7 @@ impl Avoidance {
         );
         let ws = self.workspace;
         self.evasion
-            .retarget(&c, tangent, now.as_ref(), strengths, &av, &ws);
+            .retarget(&c, tangent, now.as_ref(), &self.hand, strengths, &av, &ws);
         self.evasion.advance(&c, &v, dt, &av, &ws);
         // The guards' braking envelope on the whole command (curve and offset): the velocity
         // they remove is taken out of the offset's, so the command slides round the hand.
@@ -308,6 +347,7 @@ impl Avoidance {
                 &mut vel,
                 av.guard_m,
                 av.brake_decel_mps2,
+                av.reaction_s,
             );
         }
         if removed != Vector3::zeros() {

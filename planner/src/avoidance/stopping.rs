@@ -179,14 +179,18 @@ pub fn arm_separation_scale(
     let t_stop = cfg.reaction_s + v_path.norm() / a;
     let flange_speed = v_path.norm().max(1e-6);
     over_stopping_time(hand, t_stop, |p| {
-        let c = arm.pose.closest_capsule(&p.as_capsule(cfg.hand_radius_m)).arm;
+        let c = arm
+            .pose
+            .closest_capsule(&p.as_capsule(cfg.hand_radius_m))
+            .arm;
         let v_path_c = arm
             .pose
             .point_velocity(c.link, &c.surface_point, &arm.dq_path);
         let v_now_c = arm
             .pose
             .point_velocity(c.link, &c.surface_point, &arm.dq_now);
-        let gap = c.gap - p.radius - v_now_c.dot(&c.normal) * p.horizon_s - p.closing(&c.normal, t_stop);
+        let gap =
+            c.gap - p.radius - v_now_c.dot(&c.normal) * p.horizon_s - p.closing(&c.normal, t_stop);
         let toward = if gap <= 0.0 {
             v_path_c.norm()
         } else {

@@ -92,7 +92,15 @@ fn evasion_steps_out_of_the_hands_path_and_comes_back() {
     let mut t = 0.0;
     let mut min_gap = f64::INFINITY;
     while t < 0.4 {
-        e.retarget(&c, &Vector3::zeros(), Some(&hand), (1.0, 1.0), &cfg, &ws);
+        e.retarget(
+            &c,
+            &Vector3::zeros(),
+            Some(&hand),
+            &[],
+            (1.0, 1.0),
+            &cfg,
+            &ws,
+        );
         e.advance(&c, &Vector3::zeros(), dt, &cfg, &ws);
         hand.mean += hand.velocity * dt;
         t += dt;
@@ -112,10 +120,18 @@ fn evasion_steps_out_of_the_hands_path_and_comes_back() {
     // The hand stops where the robot was: the evasion ends but the offset holds while the
     // hand is near. It leaves: back on the path.
     hand.velocity = Vector3::zeros();
-    e.retarget(&c, &Vector3::zeros(), Some(&hand), (1.0, 1.0), &cfg, &ws);
+    e.retarget(
+        &c,
+        &Vector3::zeros(),
+        Some(&hand),
+        &[],
+        (1.0, 1.0),
+        &cfg,
+        &ws,
+    );
     assert!(!e.evading && e.target == e.offset);
     for _ in 0..600 {
-        e.retarget(&c, &Vector3::zeros(), None, (1.0, 1.0), &cfg, &ws);
+        e.retarget(&c, &Vector3::zeros(), None, &[], (1.0, 1.0), &cfg, &ws);
         e.advance(&c, &Vector3::zeros(), dt, &cfg, &ws);
     }
     assert!(e.offset.norm() < 1e-3, "{:?}", e.offset);
@@ -199,22 +215,25 @@ fn the_guard_brakes_the_approach_and_keeps_the_slide() {
     let x = Vector3::zeros();
     // Inside the guard distance: no approach at all, the motion across is kept.
     let mut v = Vector3::new(2.0, 2.0, 0.0);
-    guard(&hand, &x, &mut v, 0.17, 2.5);
+    guard(&hand, &x, &mut v, 0.17, 2.5, 0.1);
     assert!((v - Vector3::new(0.0, 2.0, 0.0)).norm() < 1e-12);
     // Moving away is untouched.
     let mut away = Vector3::new(-1.0, 0.0, 0.0);
-    assert_eq!(guard(&hand, &x, &mut away, 0.17, 2.5), Vector3::zeros());
+    assert_eq!(
+        guard(&hand, &x, &mut away, 0.17, 2.5, 0.1),
+        Vector3::zeros()
+    );
     // Further out, the approach is limited to the speed that stops at the guard distance.
     let far = [still(Vector3::new(0.3, 0.0, 0.0))];
     let mut v2 = Vector3::x();
-    guard(&far, &x, &mut v2, 0.17, 2.5);
+    guard(&far, &x, &mut v2, 0.17, 2.5, 0.1);
     assert!((v2.x - stopping_speed(0.13, 2.5, 0.0)).abs() < 1e-12);
     // Integrated towards a still hand, the command stops at the guard distance.
     let mut p = Vector3::zeros();
     let mut vel = Vector3::new(0.5, 0.0, 0.0);
     for _ in 0..2000 {
         let mut v = vel;
-        guard(&far, &p, &mut v, 0.17, 2.5);
+        guard(&far, &p, &mut v, 0.17, 2.5, 0.1);
         p += v * 0.001;
         vel = Vector3::new(0.5, 0.0, 0.0);
     }
@@ -223,7 +242,10 @@ fn the_guard_brakes_the_approach_and_keeps_the_slide() {
 
 /// The layer with every rule on but `off`, after [`Avoidance::prepare`] on `obstacles`.
 fn layer(off: Option<&str>, obstacles: &[crate::ObstaclePoint]) -> Avoidance {
-    let mut cfg = AvoidanceConfig::default();
+    let mut cfg = AvoidanceConfig {
+        evade: true,
+        ..AvoidanceConfig::default()
+    };
     if let Some(name) = off {
         let flag = match name {
             "graded" => &mut cfg.graded,
@@ -430,4 +452,86 @@ fn every_rule_switches_off_on_its_own_and_only_itself() {
     assert!(!a.sees_hand() && a.alpha_hat(&[0.0], &[0.0], 0.0).is_none());
     assert_eq!(a.covariance(&p), p.cov);
     assert!(a.repulsion_across().is_none());
+}
+
+/// A body capsule (a forearm, 0.3 m long) lying across the forearm's path at `d` from it, its
+/// ends 0.15 m to either side of the point it passes: neither end is near.
+fn capsule_across(d: f64, moving: Vector3<f64>) -> (ArmMotion, Vector3<f64>, HandPoint) {
+    let (arm, _, v_path, _, h) = arm_case(d);
+    let p = arm.pose.segment_point(2, 0.5);
+    let toward = (h.mean - p).normalize();
+    // Across both the approach and the forearm's axis.
+    let (a, b) = arm.pose.segments[2];
+    let side = toward.cross(&(b - a)).normalize();
+    let c = HandPoint {
+        mean: h.mean + side * 0.15,
+        end: h.mean - side * 0.15,
+        velocity: moving,
+        capsule: true,
+        ..h
+    };
+    (arm, v_path, c)
+}
+
+#[test]
+fn the_arm_rule_sees_a_body_capsule_whose_ends_are_far() {
+    let cfg = AvoidanceConfig::default();
+    let (arm, v_path, c) = capsule_across(0.13, Vector3::zeros());
+    // Its ends alone (points) are far enough: not slowed.
+    let ends = [
+        HandPoint {
+            capsule: false,
+            end: c.mean,
+            ..c
+        },
+        HandPoint {
+            capsule: false,
+            mean: c.end,
+            ..c
+        },
+    ];
+    assert_eq!(arm_separation_scale(&ends, &arm, &v_path, &cfg), 1.0);
+    // The capsule between them lies inside the stop gap: a stop.
+    assert_eq!(arm_separation_scale(&[c], &arm, &v_path, &cfg), 0.0);
+    // And the arm guard brakes the approach to it.
+    let (_, _, _, m, _) = arm_case(0.13);
+    let mut v = v_path;
+    let removed = arm_guard([&c], &arm.pose, &m, &mut v, 0.04, &cfg);
+    assert!(removed.norm() > 0.0, "{removed}");
+}
+
+#[test]
+fn a_body_capsule_closing_in_slows_the_arm_earlier_than_a_still_one() {
+    let cfg = AvoidanceConfig::default();
+    let (arm, v_path, still_c) = capsule_across(0.30, Vector3::zeros());
+    let toward_arm = -(still_c.nearest(&arm.pose.segment_point(2, 0.5))
+        - arm.pose.segment_point(2, 0.5))
+    .normalize();
+    let (_, _, moving) = capsule_across(0.30, toward_arm * 0.8);
+    let s_still = arm_separation_scale(&[still_c], &arm, &v_path, &cfg);
+    let s_moving = arm_separation_scale(&[moving], &arm, &v_path, &cfg);
+    assert!(s_moving < s_still, "moving {s_moving} vs still {s_still}");
+    // One moving away is not worse than the still one.
+    let (_, _, away) = capsule_across(0.30, -toward_arm * 0.8);
+    assert_eq!(arm_separation_scale(&[away], &arm, &v_path, &cfg), s_still);
+}
+
+#[test]
+fn prepare_widens_a_body_capsule_by_its_part_beyond_the_hand() {
+    let mut o = point(Vector3::zeros(), Vector3::zeros(), 0.0, 0.0);
+    o.capsule = Some(crate::BodySegment {
+        end: Vector3::new(0.3, 0.0, 0.0),
+        radius: 0.15,
+    });
+    let a = layer(None, &[o]);
+    let h = a.hand[0];
+    let cfg = AvoidanceConfig::default();
+    assert!(h.capsule && h.end == Vector3::new(0.3, 0.0, 0.0));
+    assert!(
+        (h.radius - (0.15 - cfg.hand_radius_m)).abs() < 1e-12,
+        "{}",
+        h.radius
+    );
+    // Evasion keeps to the hand's point: there is none here.
+    assert!(a.hand.iter().all(|h| h.capsule));
 }

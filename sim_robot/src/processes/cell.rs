@@ -76,21 +76,22 @@ pub fn marker_msg(
     }
 }
 
-/// The cell's ground truth at scenario time `t`, taken at `now_ns`: the true hand (if in the
-/// cell) and the person around it, the flange and the joints, whether the hand's motion and the
+/// The cell's ground truth at scenario time `t`, taken at `now_ns`: the person (if in the cell;
+/// the hand is their right wrist), the flange and the joints, whether the hand's motion and the
 /// whole run are over.
 pub fn truth_msg(
     now_ns: u64,
     t: f64,
-    hand: Option<Vector3<f64>>,
+    person: Option<&body::Skeleton>,
     ee: &Vector3<f64>,
     q: &[f64; 7],
-    person: Option<&body::Skeleton>,
     hand_done: bool,
     finished: bool,
 ) -> GroundTruth {
     let mut header = Header::new(0);
     header.stamp(Stage::Capture, now_ns);
+    // The hand's marker is on the right wrist.
+    let hand = person.map(|s| s.at(body::Point::RightWrist));
     GroundTruth {
         header,
         scenario_time_s: t,
@@ -253,15 +254,13 @@ pub fn run(common: &SimArgs) -> Result<()> {
         }
         let finished = finish.finished(t, hand_end);
         if any || finished {
-            let h = hand.at(t);
-            let person = h.map(|h| sc.skeleton(&h));
+            let person = hand.at(t).map(|h| sc.skeleton(&h));
             truth.send(truth_msg(
                 now,
                 t,
-                h,
+                person.as_ref(),
                 &ee,
                 &meas.q,
-                person.as_ref(),
                 t > hand_end,
                 finished,
             ))?;

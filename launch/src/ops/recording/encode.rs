@@ -218,6 +218,7 @@ pub struct RunEncoder {
     last_sp: Option<msgs::Setpoint>,
     last_est: Option<msgs::ObstacleEstimate>,
     last_hand: Option<[f64; 3]>,
+    last_person: Option<body::Body>,
     last_q: Option<[f64; 7]>,
     n_state: u64,
     camera: Option<CameraFrames>,
@@ -242,6 +243,7 @@ impl RunEncoder {
             last_sp: None,
             last_est: None,
             last_hand: None,
+            last_person: None,
             last_q: None,
             n_state: 0,
             camera: None,
@@ -406,6 +408,7 @@ impl RunEncoder {
     pub fn truth(&mut self, m: &msgs::GroundTruth, at: u64) {
         self.last_hand = (m.hand_present != 0).then_some(m.hand);
         let mut rec = TruthRec::from(m);
+        self.last_person = rec.person();
         rec.gap_m = self.last_hand.and_then(|h| self.gap(h, Some(&m.q)));
         self.json(ch::TRUTH, &m.header, rec, at, Some(Stage::Capture));
     }
@@ -445,6 +448,7 @@ impl RunEncoder {
             self.last_sp.as_ref(),
             self.last_est.as_ref(),
             self.last_hand,
+            self.last_person.as_ref(),
             self.last_q.as_ref(),
         );
         let frames = sc.frames(t, self.last_q.as_ref(), self.last_est.as_ref());

@@ -211,6 +211,7 @@ impl SceneModel {
         sp: Option<&msgs::Setpoint>,
         est: Option<&msgs::ObstacleEstimate>,
         hand: Option<[f64; 3]>,
+        person: Option<&body::Body>,
         q: Option<&[f64; 7]>,
     ) -> fg::SceneUpdate {
         let ts = stamp(t_ns);
@@ -294,6 +295,25 @@ impl SceneModel {
                 entities.push(h);
             }
             None => deletions.push(gone("obstacle")),
+        }
+        // The person as perception places them, and as they are (the simulated cell's truth).
+        let body_of = |id: &str, b: &body::Body, c: Option<fg::Color>| {
+            let mut e = passing(id);
+            for k in b.capsules() {
+                capsule(&mut e, &k.a, &k.b, k.radius, c);
+            }
+            e
+        };
+        match tracked(est)
+            .map(nodes::wire::body_from_msg)
+            .filter(|b| !b.is_empty())
+        {
+            Some(b) => entities.push(body_of("obstacle_body", &b, color(1.0, 0.3, 0.1, 0.25))),
+            None => deletions.push(gone("obstacle_body")),
+        }
+        match person.filter(|b| !b.is_empty()) {
+            Some(b) => entities.push(body_of("true_body", b, color(0.8, 0.0, 0.8, 0.45))),
+            None => deletions.push(gone("true_body")),
         }
         match hand {
             Some(h) => {
@@ -382,15 +402,17 @@ mod tests {
     fn the_arm_is_drawn_as_its_capsules() {
         let cell = nodes::CellConfig::load(None).unwrap();
         let model = SceneModel::new(&cell, 0.05).unwrap();
-        let none = model.scene(1, None, None, None, None);
+        let none = model.scene(1, None, None, None, None, None);
         assert!(none.entities.iter().all(|e| e.id != "arm"));
         let q = panda::Q_HOME;
-        let up = model.scene(1, None, None, None, Some(&q));
+        let up = model.scene(1, None, None, None, None, Some(&q));
         let arm = up.entities.iter().find(|e| e.id == "arm").unwrap();
-        let placed =
-            panda::arm::ArmModel::default().place(&panda::kinematics::Joints::from_row_slice(&q));
-        // Five capsules with length (the tool has none by default), a sphere at every end.
-        assert_eq!((arm.cylinders.len(), arm.spheres.len()), (5, 12));
+        let placed = cell
+            .robot
+            .arm()
+            .place(&panda::kinematics::Joints::from_row_slice(&q));
+        // Six capsules with length (the Franka Hand by default), a sphere at every end.
+        assert_eq!((arm.cylinders.len(), arm.spheres.len()), (6, 12));
         for (c, (a, b)) in arm.cylinders.iter().zip(&placed.segments) {
             let size = c.size.as_ref().unwrap();
             assert!((size.z - (b - a).norm()).abs() < 1e-12);
@@ -474,15 +496,61 @@ mod tests {
             cov: [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4],
             ..Default::default()
         };
-        let with = model.scene(1, None, Some(&est), Some([0.4, 0.1, 0.3]), None);
-        for id in ["obstacle", "true_hand"] {
+        let mut est = est;
+        let inferred = cell
+            .operator
+            .infer(&Vector3::new(0.4, 0.1, 0.3), &Vector3::zeros(), 0.0);
+        for (slot, c) in est.capsules.iter_mut().zip(inferred.capsules()) {
+            *slot = msgs::BodyCapsule {
+                a: c.a.into(),
+                b: c.b.into(),
+                radius: c.radius,
+                part: c.part.code(),
+                ..Default::default()
+            };
+        }
+        est.n_capsules = inferred.len() as u32;
+        let truth = body::Station::default()
+            .reach(
+                &body::Anthropometry::P50,
+                &Vector3::new(0.4, 0.1, 0.3),
+                30.0,
+            )
+            .body(0.0);
+        let with = model.scene(
+            1,
+            None,
+            Some(&est),
+            Some([0.4, 0.1, 0.3]),
+            Some(&truth),
+            None,
+        );
+        let drawn = with
+            .entities
+            .iter()
+            .find(|e| e.id == "obstacle_body")
+            .unwrap();
+        assert_eq!(drawn.spheres.len(), 2 * inferred.len());
+        assert_eq!(
+            with.entities
+                .iter()
+                .find(|e| e.id == "true_body")
+                .unwrap()
+                .spheres
+                .len(),
+            2 * truth.len()
+        );
+        for id in ["obstacle", "obstacle_body", "true_body", "true_hand"] {
             let e = with.entities.iter().find(|e| e.id == id).unwrap();
             assert_eq!(e.lifetime.unwrap().nsec(), 200_000_000, "{id}");
         }
         assert!(with.deletions.is_empty());
-        let without = model.scene(2, None, None, None, None);
+        let without = model.scene(2, None, None, None, None, None);
         let deleted: Vec<&str> = without.deletions.iter().map(|d| d.id.as_str()).collect();
-        assert_eq!(deleted, ["obstacle", "true_hand"]);
+        assert_eq!(
+            deleted,
+            ["obstacle", "obstacle_body", "true_body", "true_hand"]
+        );
         assert!(without.entities.iter().all(|e| e.id != "true_hand"));
     }
 }
