@@ -33,7 +33,8 @@ pub struct Operator {
     /// The trunk leans so that the wrist is within this reach of the shoulder (m; a
     /// 5th-percentile arm's: the most a person leans for a wrist position).
     pub lean_reach_m: f64,
-    /// Added to every inferred part's radius (m).
+    /// Added to every inferred part's radius (m; larger margins did not help on the half of
+    /// the suite never tuned on: `docs/results.md`).
     pub margin_m: f64,
     /// The elbow's range, degrees from hanging below the shoulder–wrist line towards the
     /// person's outside: both ends are modelled.
@@ -216,7 +217,7 @@ mod tests {
         let b = op.infer(&Vector3::new(0.55, 0.0, 0.35), &v, 0.03);
         assert_eq!(b.len(), 12);
         for c in b.capsules() {
-            assert!((c.radius - (c.part.radius() + 0.02 + 0.03)).abs() < 1e-12);
+            assert!((c.radius - (c.part.radius() + op.margin_m + 0.03)).abs() < 1e-12);
             assert!(c.is_finite());
         }
         assert_eq!(b.capsules()[0].velocity, v);

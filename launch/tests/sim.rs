@@ -406,20 +406,23 @@ fn the_path_bends_round_a_resting_hand_and_the_robot_passes_without_stopping() {
 fn a_hand_resting_above_the_path_is_waited_for_clear_of_the_wrist() {
     // Figure 7A's hand, 8 cm above the middle of the path: bending under it (as the flange
     // alone would) sweeps the wrist, 0.107 m above the flange, through it.
-    let r = run_with("02_hand_above_ee.toml", &[]);
+    let r = run_model("02_hand_above_ee.toml", &[], false);
     let m = &r.metrics;
-    assert!(m.completed && r.passed && m.limit_violations == 0, "{m:?}");
+    // (The hand alone: the body behind it is not seen, and may be struck; judged on the hand.)
+    assert!(m.completed && m.limit_violations == 0, "{m:?}");
+    assert_eq!(m.hand.safe_encounters, m.hand.encounters, "{m:?}");
     assert!(
-        m.min_distance_m.unwrap() >= 0.02,
+        m.hand.min_distance_m.unwrap() >= 0.02,
         "whole arm {:?}",
-        m.min_distance_m
+        m.hand.min_distance_m
     );
-    assert_eq!(m.robot_caused, 0);
+    assert_eq!(m.hand.robot_caused, 0);
     // The planner seeing the flange alone bends under the hand and leaves the wrist to the
     // bridge's 1 kHz guard, which only just keeps it off.
-    let flange_only = run_with(
+    let flange_only = run_model(
         "02_hand_above_ee.toml",
         &[("avoidance.arm", 0.0), ("avoidance.arm_guard", 0.0)],
+        false,
     );
     let f = &flange_only.metrics;
     assert!(
@@ -427,10 +430,10 @@ fn a_hand_resting_above_the_path_is_waited_for_clear_of_the_wrist() {
         "the flange alone is content"
     );
     assert!(
-        f.min_distance_m.unwrap() + 0.02 < m.min_distance_m.unwrap(),
+        f.hand.min_distance_m.unwrap() + 0.02 < m.hand.min_distance_m.unwrap(),
         "{:?} vs {:?}",
-        f.min_distance_m,
-        m.min_distance_m
+        f.hand.min_distance_m,
+        m.hand.min_distance_m
     );
 }
 

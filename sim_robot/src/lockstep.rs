@@ -285,7 +285,7 @@ impl<'a> Engine<'a> {
             ticks = k + 1;
             let t = k as f64 * dt;
             let hand_now = self.hand.at(t);
-            let person = hand_now.map(|h| sc.skeleton(&h));
+            let person = sc.person_at(t, hand_now);
             let now = virtual_ns(t);
             let hand = &self.hand;
             while let Some(d) = self.camera.poll(t, |tc| hand.at(tc)) {

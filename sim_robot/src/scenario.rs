@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::CameraConfig;
 use crate::imaging::VisionConfig;
 use crate::operator::{Anchor, HandMotion, HandTrajectory, Tremor};
-use crate::person::PersonConfig;
+use crate::person::{PersonConfig, Recording};
 
 /// The built-in default scenario of `hrc sim` (the paper's first snapshot).
 pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/02_hand_above_ee.toml");
@@ -45,6 +45,8 @@ pub struct Scenario {
     pub sim_camera: CameraConfig,
     /// The simulated person around the hand.
     pub person: PersonConfig,
+    /// The recorded person, placed (when `person.replay` names one).
+    pub recording: Option<std::sync::Arc<Recording>>,
 }
 
 /// The file's layout: the world's keys and the cell's tables (or the cell file's name).
@@ -74,6 +76,7 @@ struct ScenarioFile {
     workspace: Option<panda::Workspace>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     operator: Option<body::infer::Operator>,
+    #[serde(default = "no_hand")]
     hand: HandMotion,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     hand_tremor: Option<Tremor>,
@@ -81,6 +84,10 @@ struct ScenarioFile {
     sim_camera: CameraConfig,
     #[serde(default)]
     person: PersonConfig,
+}
+
+fn no_hand() -> HandMotion {
+    HandMotion::Absent {}
 }
 
 /// The cell's tables a scenario may hold.
@@ -115,7 +122,7 @@ impl Serialize for Scenario {
             hand: self.hand.clone(),
             hand_tremor: self.hand_tremor,
             sim_camera: self.sim_camera,
-            person: self.person,
+            person: self.person.clone(),
         }
         .serialize(s)
     }
@@ -211,8 +218,24 @@ impl Scenario {
             hand_tremor: f.hand_tremor,
             sim_camera: f.sim_camera,
             person: f.person,
+            recording: None,
         };
         s.validate().map_err(invalid)?;
+        let mut s = s;
+        if let Some(file) = &s.person.replay {
+            if !matches!(s.hand, HandMotion::Absent {}) || s.hand_tremor.is_some() {
+                return Err(invalid(
+                    "person.replay gives the hand (the recording's right wrist): a scenario \
+                     with it has no [hand] and no [hand_tremor]"
+                        .into(),
+                ));
+            }
+            let station = *s.person.station_or(&s.cell.operator.station);
+            let rec = Recording::load(&base_dir.join(file))
+                .map_err(|e| invalid(format!("person.replay: {e}")))?
+                .placed(&s.person, &station);
+            s.recording = Some(std::sync::Arc::new(rec));
+        }
         Ok(s)
     }
 
@@ -253,9 +276,13 @@ impl Scenario {
             .collect()
     }
 
-    /// The simulated person's skeleton for the hand (right wrist) at `hand`.
-    pub fn skeleton(&self, hand: &Vector3<f64>) -> body::Skeleton {
-        self.person.skeleton(&self.cell.operator.station, hand)
+    /// The simulated person at scenario time `t`: the recording's, or the scripted one's
+    /// around the hand (right wrist) at `hand`; `None` when nobody is in the cell.
+    pub fn person_at(&self, t: f64, hand: Option<Vector3<f64>>) -> Option<body::Skeleton> {
+        match &self.recording {
+            Some(r) => r.at(t),
+            None => hand.map(|h| self.person.skeleton(&self.cell.operator.station, &h)),
+        }
     }
 
     /// Check the fields that serde cannot; the message names the field.
@@ -296,6 +323,9 @@ impl Scenario {
 
     /// The hand's trajectory, placed on the task's nominal path; `base_dir` resolves replay files.
     pub fn hand_trajectory(&self, base_dir: &Path) -> Result<HandTrajectory, String> {
+        if let Some(r) = &self.recording {
+            return Ok(HandTrajectory::linear(r.wrist()));
+        }
         let ctrl = self
             .cell
             .task

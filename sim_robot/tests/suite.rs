@@ -142,7 +142,13 @@ fn every_hand_leaves_and_the_camera_sees_it_while_present() {
                 seen += cam.sees(&p) as usize;
             }
         }
-        assert!(near > 0, "{}: the hand never comes near the path", sc.name);
+        // A scripted hand is there to come near; a recorded person's may hang at their side
+        // (their body is what comes near).
+        assert!(
+            near > 0 || sc.recording.is_some(),
+            "{}: the hand never comes near the path",
+            sc.name
+        );
         assert_eq!(seen, near, "{}: near the path but not visible", sc.name);
     }
 }

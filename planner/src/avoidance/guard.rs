@@ -53,11 +53,13 @@ pub fn arm_guard<'a>(
     cfg: &AvoidanceConfig,
 ) -> Vector3<f64> {
     let start = *v;
+    // The joint rates of a unit flange velocity along each axis: the same for every point.
+    let rates: [panda::kinematics::Joints; 3] =
+        std::array::from_fn(|k| panda::kinematics::elbow_held_rates(m, &Vector3::ith(k, 1.0)));
     for h in hand {
         let c = pose.closest_capsule(&h.as_capsule(cfg.hand_radius_m)).arm;
         let g = Vector3::from_fn(|k, _| {
-            let rates = panda::kinematics::elbow_held_rates(m, &Vector3::ith(k, 1.0));
-            pose.point_velocity(c.link, &c.surface_point, &rates)
+            pose.point_velocity(c.link, &c.surface_point, &rates[k])
                 .dot(&c.normal)
         });
         let gn = g.norm();

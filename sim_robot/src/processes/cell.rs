@@ -254,7 +254,7 @@ pub fn run(common: &SimArgs) -> Result<()> {
         }
         let finished = finish.finished(t, hand_end);
         if any || finished {
-            let person = hand.at(t).map(|h| sc.skeleton(&h));
+            let person = sc.person_at(t, hand.at(t));
             truth.send(truth_msg(
                 now,
                 t,
