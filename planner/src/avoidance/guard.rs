@@ -52,12 +52,27 @@ pub fn arm_guard<'a>(
     gap_m: f64,
     cfg: &AvoidanceConfig,
 ) -> Vector3<f64> {
+    let r = cfg.hand_radius_m;
+    let pairs = hand
+        .into_iter()
+        .map(|h| (h, pose.closest_capsule(&h.as_capsule(r)).arm));
+    arm_guard_by(pairs, pose, m, v, gap_m, cfg)
+}
+
+/// [`arm_guard`] for hand points with the arm's closest point to each already found.
+pub fn arm_guard_by<'a>(
+    pairs: impl IntoIterator<Item = (&'a HandPoint, panda::arm::ArmPoint)>,
+    pose: &panda::arm::ArmPose,
+    m: &nalgebra::Matrix6x3<f64>,
+    v: &mut Vector3<f64>,
+    gap_m: f64,
+    cfg: &AvoidanceConfig,
+) -> Vector3<f64> {
     let start = *v;
     // The joint rates of a unit flange velocity along each axis: the same for every point.
     let rates: [panda::kinematics::Joints; 3] =
         std::array::from_fn(|k| panda::kinematics::elbow_held_rates(m, &Vector3::ith(k, 1.0)));
-    for h in hand {
-        let c = pose.closest_capsule(&h.as_capsule(cfg.hand_radius_m)).arm;
+    for (h, c) in pairs {
         let g = Vector3::from_fn(|k, _| {
             pose.point_velocity(c.link, &c.surface_point, &rates[k])
                 .dot(&c.normal)

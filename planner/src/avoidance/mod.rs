@@ -32,15 +32,17 @@ pub mod stopping;
 
 use nalgebra::{Matrix3, Matrix6x3, Vector3};
 use panda::Workspace;
-use panda::arm::{ArmModel, ArmPose};
+use panda::arm::{ArmModel, ArmPoint, ArmPose};
 
 use crate::planner::ObstaclePoint;
 
 pub use config::{AvoidanceConfig, MAX_HORIZON_S, Rule};
 pub use evasion::{Evasion, repulsion_direction};
-pub use guard::{arm_guard, box_envelope, guard};
+pub use guard::{arm_guard, arm_guard_by, box_envelope, guard};
 pub use slowing::graded_speed_scale;
-pub use stopping::{ArmMotion, HandPoint, arm_separation_scale, separation_scale};
+pub use stopping::{
+    ArmMotion, HandPoint, arm_separation_scale, arm_separation_scale_by, separation_scale,
+};
 
 /// The avoidance layer: its configuration, the hand as its rules see it, the evasion's state
 /// between steps, and the cell's robot (arm model, workspace box). Sized at construction; its
@@ -57,6 +59,9 @@ pub struct Avoidance {
     arm_now: Option<(ArmPose, Matrix6x3<f64>)>,
     /// Holding still for a person at the arm (A10's contact hold).
     holding: bool,
+    /// The arm's closest point to each of `hand`'s points this step (when `arm_now` is set):
+    /// found once, used by A9, A10 and the hold.
+    contacts: Vec<ArmPoint>,
 }
 
 impl Avoidance {
@@ -71,6 +76,7 @@ impl Avoidance {
             workspace: Workspace::default(),
             arm_now: None,
             holding: false,
+            contacts: Vec::with_capacity(capacity),
         }
     }
 
@@ -230,8 +236,20 @@ impl Avoidance {
                     dq_path: panda::kinematics::elbow_held_rates(&m, v_path),
                 };
                 self.arm_now = Some((arm.pose, m));
+                let r = av.hand_radius_m;
+                self.contacts.clear();
+                self.contacts.extend(
+                    self.hand
+                        .iter()
+                        .map(|h| arm.pose.closest_capsule(&h.as_capsule(r)).arm),
+                );
                 if av.on(Rule::Arm) {
-                    alpha_arm = arm_separation_scale(&self.hand, &arm, v_path, av);
+                    let contacts = &self.contacts;
+                    alpha_arm =
+                        arm_separation_scale_by(&self.hand, &arm, v_path, av, |i, p| match i {
+                            Some(i) => contacts[i],
+                            None => arm.pose.closest_capsule(&p.as_capsule(r)).arm,
+                        });
                 }
             }
         }
@@ -284,19 +302,13 @@ impl Avoidance {
         // A10's contact hold: the person's body (its capsules; none with the hand alone) at
         // the arm finds it still (the command stays where it was; the offset absorbs the
         // curve's motion, so the release is continuous).
-        if let Some((pose, _)) = &self.arm_now
-            && av.on(Rule::ArmGuard)
-        {
+        if self.arm_now.is_some() && av.on(Rule::ArmGuard) {
             let gap = self
                 .hand
                 .iter()
-                .filter(|h| h.horizon_s == 0.0 && h.capsule)
-                .map(|h| {
-                    pose.closest_capsule(&h.as_capsule(av.hand_radius_m))
-                        .arm
-                        .gap
-                        - h.radius
-                })
+                .zip(&self.contacts)
+                .filter(|(h, _)| h.horizon_s == 0.0 && h.capsule)
+                .map(|(h, c)| c.gap - h.radius)
                 .fold(f64::INFINITY, f64::min);
             let release = if self.holding { 0.02 } else { 0.0 };
             self.holding = gap < av.contact_hold_m + release;
@@ -338,7 +350,12 @@ impl Avoidance {
             // point towards a hand faster than it could stop short of it; then the flange's own
             // rule (A8), which has the last word.
             let gap = av.guard_m - av.hand_radius_m - self.arm_model.flange_radius();
-            removed += arm_guard(self.hand.iter().filter(near), pose, m, &mut vel, gap, &av);
+            let pairs = self
+                .hand
+                .iter()
+                .zip(self.contacts.iter().copied())
+                .filter(|(h, _)| near(h));
+            removed += arm_guard_by(pairs, pose, m, &mut vel, gap, &av);
         }
         if av.on(Rule::Guard) {
             removed += guard(

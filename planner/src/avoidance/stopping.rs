@@ -100,7 +100,7 @@ pub fn separation_scale(
 ) -> f64 {
     let a = cfg.brake_decel_mps2;
     let t_stop = cfg.reaction_s + v_path.norm() / a;
-    over_stopping_time(hand, t_stop, |p| {
+    over_stopping_time(hand, t_stop, |_, p| {
         let xp = x + v_now * p.horizon_s;
         let e = p.nearest(&xp) - xp;
         let dist = e.norm();
@@ -128,22 +128,29 @@ pub fn separation_scale(
 /// The smallest of `limit` over the hand points predicted no further ahead than `t_stop`, and
 /// over the prediction interpolated at exactly `t_stop` (so that a rule stays continuous as the
 /// stopping time passes a prediction's horizon); in [0, 1].
-fn over_stopping_time(hand: &[HandPoint], t_stop: f64, limit: impl Fn(&HandPoint) -> f64) -> f64 {
+fn over_stopping_time(
+    hand: &[HandPoint],
+    t_stop: f64,
+    limit: impl Fn(Option<usize>, &HandPoint) -> f64,
+) -> f64 {
     let mut alpha = 1.0f64;
     let mut prev: Option<&HandPoint> = None;
-    for p in hand {
+    for (i, p) in hand.iter().enumerate() {
         if p.horizon_s <= t_stop {
-            alpha = alpha.min(limit(p));
+            alpha = alpha.min(limit(Some(i), p));
         } else if let Some(q) = prev.filter(|q| q.horizon_s < t_stop) {
             let w = (t_stop - q.horizon_s) / (p.horizon_s - q.horizon_s);
-            alpha = alpha.min(limit(&HandPoint {
-                mean: q.mean.lerp(&p.mean, w),
-                end: q.end.lerp(&p.end, w),
-                radius: q.radius + w * (p.radius - q.radius),
-                velocity: q.velocity.lerp(&p.velocity, w),
-                horizon_s: t_stop,
-                capsule: p.capsule,
-            }));
+            alpha = alpha.min(limit(
+                None,
+                &HandPoint {
+                    mean: q.mean.lerp(&p.mean, w),
+                    end: q.end.lerp(&p.end, w),
+                    radius: q.radius + w * (p.radius - q.radius),
+                    velocity: q.velocity.lerp(&p.velocity, w),
+                    horizon_s: t_stop,
+                    capsule: p.capsule,
+                },
+            ));
         }
         prev = Some(p);
     }
@@ -175,14 +182,28 @@ pub fn arm_separation_scale(
     v_path: &Vector3<f64>,
     cfg: &AvoidanceConfig,
 ) -> f64 {
+    arm_separation_scale_by(hand, arm, v_path, cfg, |_, p| {
+        arm.pose
+            .closest_capsule(&p.as_capsule(cfg.hand_radius_m))
+            .arm
+    })
+}
+
+/// [`arm_separation_scale`] with the arm's closest point to hand point `i` given by `contact`
+/// (`None`: a prediction interpolated at the stopping time), so that a step finds each point's
+/// closest capsule pair once for every rule.
+pub fn arm_separation_scale_by(
+    hand: &[HandPoint],
+    arm: &ArmMotion,
+    v_path: &Vector3<f64>,
+    cfg: &AvoidanceConfig,
+    contact: impl Fn(Option<usize>, &HandPoint) -> panda::arm::ArmPoint,
+) -> f64 {
     let a = cfg.brake_decel_mps2;
     let t_stop = cfg.reaction_s + v_path.norm() / a;
     let flange_speed = v_path.norm().max(1e-6);
-    over_stopping_time(hand, t_stop, |p| {
-        let c = arm
-            .pose
-            .closest_capsule(&p.as_capsule(cfg.hand_radius_m))
-            .arm;
+    over_stopping_time(hand, t_stop, |i, p| {
+        let c = contact(i, p);
         let v_path_c = arm
             .pose
             .point_velocity(c.link, &c.surface_point, &arm.dq_path);
