@@ -638,3 +638,36 @@ fn strict_makes_a_run_that_did_not_pass_exit_non_zero_after_its_figures() {
     // Without --strict the same run exits 0.
     assert!(run(&[]).status.success());
 }
+
+#[test]
+fn the_robot_waits_for_a_still_person_without_chattering_or_wiggling() {
+    // Figure 7A's hand resting 8 cm above the path, the person's arm behind it: the robot waits
+    // (alpha at 0) once, smoothly, and holds still while it waits; with the hand alone it
+    // chattered (alpha in and out of 0 over a hundred times) and drew 0.3 m of loops.
+    let wiggle = |r: &sim::SimRun| {
+        let with_hand: Vec<&sim::TraceRow> = r.trace.iter().filter(|t| t.hand.is_some()).collect();
+        let crossings = with_hand
+            .windows(2)
+            .filter(|w| (w[0].alpha < 0.05) != (w[1].alpha < 0.05))
+            .count();
+        let travel: f64 = with_hand
+            .windows(2)
+            .filter(|w| w[1].alpha < 0.05)
+            .map(|w| (w[1].ee - w[0].ee).norm())
+            .sum();
+        (crossings, travel)
+    };
+    let body = run_with("02_hand_above_ee.toml", &[]);
+    let (crossings, travel) = wiggle(&body);
+    assert!(
+        body.metrics.completed && body.metrics.robot_caused == 0,
+        "{:?}",
+        body.metrics
+    );
+    assert!(crossings <= 4, "alpha chattered: {crossings} crossings");
+    assert!(travel < 0.06, "the flange moved {travel} m while waiting");
+    let hand = run_model("02_hand_above_ee.toml", &[("avoidance.evade", 1.0)], false);
+    let (c_hand, t_hand) = wiggle(&hand);
+    assert!(c_hand > 10 * crossings.max(1), "{c_hand} vs {crossings}");
+    assert!(t_hand > 2.0 * travel, "{t_hand} vs {travel}");
+}
