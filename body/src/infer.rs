@@ -2,9 +2,9 @@
 //! the operator stands at the cell's station ([`Operator`]), the marker is on the right wrist,
 //! and the rest is placed conservatively —
 //!
-//! * the trunk leans towards the wrist as far as the *shortest* plausible arm would need
-//!   (`lean_reach_m`, a 5th-percentile reach), so the shoulder, torso and head are never further
-//!   from the wrist than a real person's;
+//! * the trunk leans towards the wrist as far as an arm of `lean_reach_m` would need (shorter
+//!   than the shortest arm's full reach: people bend over rather than stretch), so the
+//!   shoulder, torso and head are never further from the wrist than a real person's;
 //! * the elbow is solved with 95th-percentile lengths (`arm`) from that shoulder, at both ends
 //!   of the range an elbow takes at a bench — hanging below the shoulder–wrist line and turned
 //!   out to the side — the middle and both ends, each forearm and upper arm a capsule;
@@ -30,8 +30,9 @@ pub struct Operator {
     pub station: Station,
     /// Arm lengths of the inferred arm (95th percentile by default).
     pub arm: Anthropometry,
-    /// The trunk leans so that the wrist is within this reach of the shoulder (m; a
-    /// 5th-percentile arm's: the most a person leans for a wrist position).
+    /// The trunk leans so that the wrist is within this reach of the shoulder (m; below a
+    /// 5th-percentile arm's full reach, 0.50 m: people bend over rather than stretch; 0.40 m
+    /// chosen on the odd half of the suite, `docs/results.md`).
     pub lean_reach_m: f64,
     /// Added to every inferred part's radius (m; larger margins did not help on the half of
     /// the suite never tuned on: `docs/results.md`).
@@ -47,7 +48,7 @@ impl Default for Operator {
             infer_body: true,
             station: Station::default(),
             arm: Anthropometry::P95,
-            lean_reach_m: 0.50,
+            lean_reach_m: 0.40,
             margin_m: 0.02,
             elbow_swivel_deg: [0.0, 80.0],
         }
