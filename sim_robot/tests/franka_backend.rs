@@ -127,6 +127,7 @@ impl Rig {
         let obstacle = ObstacleIn {
             stamp: now,
             hand: None,
+            body: body::Body::EMPTY,
         };
         self.cycles += 1;
         self.stage
