@@ -173,6 +173,13 @@ impl Body {
         n: 0,
     };
 
+    /// One sphere of `radius` at `p` for `part` (the hand's sphere where no body is known).
+    pub fn sphere(part: Part, p: Vector3<f64>, radius: f64) -> Self {
+        let mut b = Self::EMPTY;
+        b.push(Capsule::new(part, p, p, radius));
+        b
+    }
+
     /// Add a capsule; false (and nothing added) when the body is full.
     pub fn push(&mut self, c: Capsule) -> bool {
         if self.n == MAX_CAPSULES {

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::joints::JointMap;
 use crate::limits::{Bounds, Limits, Motion, SecondOrderFilter, Target};
 use crate::ruckig_filter::RuckigFilter;
-use crate::ssm::{SsmConfig, SsmVerdict};
+use crate::ssm::{Contacts, SsmConfig, SsmVerdict};
 
 /// Which setpoint filter the bridge runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -260,13 +260,17 @@ impl Bridge {
     /// closest point's speed from the commanded velocity through the joint map, or the
     /// commanded velocity itself when there is no map, `joint_aware = false`), or without
     /// joints for the commanded point with the flange's capsule.
-    fn monitor(&self, person: Option<&body::Body>, arm: Option<&ArmPose>) -> Option<SsmVerdict> {
+    fn monitor(
+        &self,
+        person: Option<&body::Body>,
+        arm: Option<&(ArmPose, Contacts)>,
+    ) -> Option<SsmVerdict> {
         let b = person.filter(|_| self.cfg.ssm.enabled)?;
         let (p, v) = (&self.motion.p, &self.motion.v);
         Some(match arm {
-            Some(a) => {
+            Some((a, contacts)) => {
                 let dq = self.joints.as_ref().map(|m| m.joint_rates(v));
-                self.cfg.ssm.evaluate_body_arm(b, a, dq.as_ref(), v)
+                self.cfg.ssm.evaluate_contacts(contacts, a, dq.as_ref(), v)
             }
             None => {
                 let model = ArmModel::with(self.cfg.tool);
@@ -284,21 +288,17 @@ impl Bridge {
     fn no_approach(
         &self,
         person: Option<&body::Body>,
-        arm: Option<&ArmPose>,
+        arm: Option<&(ArmPose, Contacts)>,
     ) -> Option<Vector3<f64>> {
         let b = person?;
         let hand_r = self.cfg.ssm.hand_radius_m;
-        if let (Some(arm), Some(map)) = (arm, self.joints.as_ref()) {
+        if let (Some((arm, contacts)), Some(map)) = (arm, self.joints.as_ref()) {
             // The body capsule nearest the arm (surface to surface).
-            let (gap, c) = b
-                .capsules()
+            let c = contacts
                 .iter()
-                .map(|c| {
-                    let k = arm.closest_capsule(c).arm;
-                    (k.gap, k)
-                })
-                .min_by(|x, y| x.0.total_cmp(&y.0))?;
-            if gap >= self.cfg.guard_m - hand_r - arm.radius[FLANGE_CAPSULE] {
+                .flatten()
+                .min_by(|x, y| x.gap.total_cmp(&y.gap))?;
+            if c.gap >= self.cfg.guard_m - hand_r - arm.radius[FLANGE_CAPSULE] {
                 return None;
             }
             // n · v_closest is linear in the flange velocity: its gradient, axis by axis.
@@ -388,9 +388,9 @@ impl Bridge {
             .and_then(|o| o.hand)
             .filter(|h| h.iter().all(|v| v.is_finite()));
         // The person: the body around a tracked hand, or the hand's sphere alone.
-        let person = hand.map(|h| match obstacle.map(|o| &o.body) {
-            Some(b) if !b.is_empty() && b.capsules().iter().all(|c| c.is_finite()) => *b,
-            _ => self.cfg.ssm.hand_body(&h),
+        let person = hand.map(|h| match obstacle {
+            Some(o) => self.cfg.ssm.person(&o.body, &h),
+            None => self.cfg.ssm.hand_body(&h),
         });
         let arm = hand
             .and(joints)
@@ -398,6 +398,11 @@ impl Bridge {
             .map(|q| {
                 ArmModel::with(self.cfg.tool).place(&panda::kinematics::Joints::from_row_slice(q))
             });
+        // The arm's closest point to each of the person's capsules, once for both.
+        let arm = arm.zip(person.as_ref()).map(|(a, b)| {
+            let c = crate::ssm::arm_contacts(b, &a);
+            (a, c)
+        });
         let ssm = self.monitor(person.as_ref(), arm.as_ref());
         let mode = if stale_sp {
             Mode::StaleSetpoint

@@ -16,11 +16,24 @@
 //! The Panda's stopping time is not published: `stopping_time_s` is an explicit parameter
 //! (default 0.3 s: stopping the task's 0.28 m/s at the bridge's 1 m/s² takes 0.28 s).
 
-use body::Body;
+use body::{Body, MAX_CAPSULES};
 use nalgebra::Vector3;
-use panda::arm::ArmPose;
+use panda::arm::{ArmPoint, ArmPose};
 use panda::kinematics::Joints;
 use serde::{Deserialize, Serialize};
+
+/// The arm's closest point to each capsule of a body (`None` past its last capsule).
+pub type Contacts = [Option<ArmPoint>; MAX_CAPSULES];
+
+/// The arm's closest point to each capsule of `body`: found once per bridge cycle for the
+/// monitor and the guard. Allocation free.
+pub fn arm_contacts(body: &Body, arm: &ArmPose) -> Contacts {
+    let mut out = [None; MAX_CAPSULES];
+    for (slot, c) in out.iter_mut().zip(body.capsules()) {
+        *slot = Some(arm.closest_capsule(c).arm);
+    }
+    out
+}
 
 /// Parameters of the monitor.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -148,14 +161,17 @@ impl SsmConfig {
 
     /// The hand's sphere as a body.
     pub fn hand_body(&self, hand: &Vector3<f64>) -> Body {
-        let mut b = Body::EMPTY;
-        b.push(body::Capsule::new(
-            body::Part::RightHand,
-            *hand,
-            *hand,
-            self.hand_radius_m,
-        ));
-        b
+        Body::sphere(body::Part::RightHand, *hand, self.hand_radius_m)
+    }
+
+    /// The person the monitor, the guard and the stop-only baseline see: `body` where it
+    /// holds capsules and every number is finite, the hand's sphere at `hand` otherwise.
+    pub fn person(&self, body: &Body, hand: &Vector3<f64>) -> Body {
+        if !body.is_empty() && body.capsules().iter().all(|c| c.is_finite()) {
+            *body
+        } else {
+            self.hand_body(hand)
+        }
     }
 
     /// Evaluate for a person's `body` and the whole arm (`docs/design.md` §11): for every
@@ -168,8 +184,19 @@ impl SsmConfig {
         dq: Option<&Joints>,
         v_flange: &Vector3<f64>,
     ) -> SsmVerdict {
-        self.worst(body, |c| {
-            let k = arm.closest_capsule(c).arm;
+        self.evaluate_contacts(&arm_contacts(body, arm), arm, dq, v_flange)
+    }
+
+    /// [`Self::evaluate_body_arm`] from the arm's closest point to each capsule, found once
+    /// ([`arm_contacts`]).
+    pub fn evaluate_contacts(
+        &self,
+        contacts: &Contacts,
+        arm: &ArmPose,
+        dq: Option<&Joints>,
+        v_flange: &Vector3<f64>,
+    ) -> SsmVerdict {
+        self.worst(contacts.iter().flatten(), |k| {
             let v = dq.map_or(*v_flange, |dq| {
                 arm.point_velocity(k.link, &k.surface_point, dq)
             });
@@ -182,10 +209,14 @@ impl SsmConfig {
         })
     }
 
-    /// The most restrictive of `each` over the body's capsules (free without a capsule).
-    fn worst(&self, body: &Body, each: impl Fn(&body::Capsule) -> SsmVerdict) -> SsmVerdict {
+    /// The most restrictive of `each` over `items` (free without one).
+    fn worst<T>(
+        &self,
+        items: impl IntoIterator<Item = T>,
+        each: impl Fn(T) -> SsmVerdict,
+    ) -> SsmVerdict {
         let mut out: Option<SsmVerdict> = None;
-        for c in body.capsules() {
+        for c in items {
             let v = each(c);
             let worse = out.is_none_or(|o| {
                 (v.speed_scale, v.separation - v.protective_separation)
@@ -239,7 +270,7 @@ impl SsmConfig {
                 });
                 self.evaluate_body_arm(body, &model.place(&q), rates.as_ref(), v)
             }
-            None => self.worst(body, |c| {
+            None => self.worst(body.capsules(), |c| {
                 let (_, x) = body::geometry::closest_on_segment(p, &c.a, &c.b);
                 let e = x - p;
                 let d = e.norm();

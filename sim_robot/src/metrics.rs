@@ -523,16 +523,7 @@ impl MetricsBuilder {
         let d = e.norm();
         let approach = velocity.filter(|_| d > 0.0).map(|v| v.dot(&(e / d)));
         self.flange.observe(d, approach);
-        let sphere = {
-            let mut b = Body::EMPTY;
-            b.push(body::Capsule::new(
-                body::Part::RightHand,
-                *h,
-                *h,
-                HAND_RADIUS_M,
-            ));
-            b
-        };
+        let sphere = Body::sphere(body::Part::RightHand, *h, HAND_RADIUS_M);
         let person = person.filter(|b| !b.is_empty()).unwrap_or(&sphere);
         match arm {
             Some(a) => {

@@ -151,7 +151,26 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
     let start_m = robot.read().unwrap();
     let start = start_m.pose;
     let mut q = start_m.q;
-    let mut bridge = Bridge::new(BridgeConfig::default(), &start).unwrap();
+    // The monitor on, and a person tracked far from the robot (the hand 1.6 m out, the body
+    // inferred around it): the monitor and the guard measure all twelve capsules every cycle.
+    let cfg = BridgeConfig {
+        ssm: robot_bridge::SsmConfig {
+            enabled: true,
+            ..Default::default()
+        },
+        ..BridgeConfig::default()
+    };
+    let mut bridge = Bridge::new(cfg, &start).unwrap();
+    let operator = body::infer::Operator {
+        station: body::Station {
+            pelvis_xy: [2.2, 0.0],
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let hand = Vector3::new(1.6, 0.0, 0.4);
+    let person = operator.infer(&hand, &Vector3::zeros(), 0.0);
+    assert_eq!(person.len(), 12);
     let target = Vector3::new(0.45, 0.1, 0.3);
     let mut t = 0.0;
     let before = COUNT.with(|c| c.get());
@@ -166,8 +185,8 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
         });
         let obs = (!(3000..4000).contains(&k)).then_some(ObstacleIn {
             stamp: t,
-            hand: None,
-            body: body::Body::EMPTY,
+            hand: Some(hand),
+            body: person,
         });
         let out = bridge.cycle(t, sp.as_ref(), obs.as_ref(), Some(&q), DT);
         modes[(out.mode == Mode::Tracking) as usize] += 1;
@@ -180,6 +199,13 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
         "bridge cycle + simulated Panda allocated {allocations} times"
     );
     assert!(modes[0] > 400 && modes[1] > 4000, "{modes:?}");
+    // The monitor saw the person every cycle and never stopped the robot for them.
+    assert!(
+        bridge
+            .last()
+            .ssm
+            .is_some_and(|v| !v.protective_stop && v.separation > 0.5)
+    );
     assert_eq!(bridge.counters().watchdog_stops, 2); // the setpoint gap and the obstacle gap
     assert!(
         (bridge.last().motion.p - target).norm() < 1e-6,

@@ -154,11 +154,7 @@ pub fn step(
                     ..SsmConfig::default()
                 };
                 // The person's body where perception infers it, the hand's sphere otherwise.
-                let person = if h.body.is_empty() {
-                    ssm.hand_body(&h.mean)
-                } else {
-                    h.body
-                };
+                let person = ssm.person(&h.body, &h.mean);
                 ssm.evaluate_body_robot(
                     &person,
                     planner.arm_model(),

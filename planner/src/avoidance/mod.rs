@@ -261,12 +261,6 @@ impl Avoidance {
         (alpha_flange.min(alpha_arm), alpha_arm)
     }
 
-    /// Whether the command holds still for a person at the arm (A10's contact hold).
-    #[inline]
-    pub fn holding(&self) -> bool {
-        self.holding
-    }
-
     /// Whether the rules see a hand this step (after [`Self::prepare`]).
     #[inline]
     pub fn sees_hand(&self) -> bool {
