@@ -513,8 +513,9 @@ fn a_restarted_bridge_takes_over_the_running_robot() {
 fn a_killed_recorder_is_restarted_and_its_file_recovered_and_the_arm_agrees_with_hrc_sim() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = tmp("kill_recorder");
-    // The arm demo: a hand beside the forearm (the recorder's death does not touch the robot,
-    // so this launch also checks the whole-arm figures against the lockstep simulation).
+    // The arm demo: a hand beside the forearm, the person wearing six markers (the recorder's
+    // death does not touch the robot, so this launch also checks the whole-arm figures and the
+    // markers' path through the processes against the lockstep simulation).
     let child = start_launch(
         Some(&root().join("launch/launch/arm.toml")),
         &out,
@@ -561,6 +562,18 @@ fn a_killed_recorder_is_restarted_and_its_file_recovered_and_the_arm_agrees_with
     let first = Recording::load(&out.join("run.mcap")).unwrap();
     let second = Recording::load(&out.join("run.2.mcap")).unwrap();
     assert!(!first.states.is_empty() && !second.states.is_empty());
+    // The person wears six markers: the camera published each under its id, and perception
+    // tracked every one of them as its own body point.
+    let ids: std::collections::BTreeSet<u32> =
+        second.markers.iter().map(|m| m.rec.marker_id).collect();
+    assert_eq!(ids.into_iter().collect::<Vec<_>>(), [0, 1, 2, 3, 4, 5]);
+    let most = second
+        .obstacles
+        .iter()
+        .map(|o| o.rec.points.iter().filter(|p| p.status == "valid").count())
+        .max()
+        .unwrap();
+    assert_eq!(most, 6, "every marked point tracked at once");
     assert!(first.states.last().unwrap().log_time < second.states[0].log_time);
     let o = hrc()
         .args(["profile", "--json"])

@@ -319,12 +319,30 @@ fn run_with(name: &str, sets: &[(&str, f64)]) -> sim::SimRun {
 /// [`run_with`] with the body inferred around the hand (`body`) or the hand alone and no tool,
 /// as before the body model (the behaviour of the hand-only rules; the body is judged either
 /// way).
+/// The camera of the hand-only model's days: 1.5 m in front of the robot, 0.9 m up, looking
+/// back at the workspace over the operator's shoulder.
+const HAND_ONLY_CAMERA: perception::Extrinsics = perception::Extrinsics {
+    translation_m: [1.5, 0.0, 0.9],
+    rpy_rad: [-2.073_639_537_9, 0.0, std::f64::consts::FRAC_PI_2],
+};
+
+/// The world and rules of the hand-only tests, as before the body model: the camera where it
+/// stood (behind the operator, looking at the robot), no marker hidden by the robot's or the
+/// person's capsules, no restart wait after a halt: the hand-only rules' own behaviour.
+fn as_before_the_body_model(sc: &mut Scenario) {
+    sc.cell.planner.avoidance.restart_s = 0.0;
+    sc.sim_camera.line_of_sight = false;
+    sc.sim_camera.extrinsics = HAND_ONLY_CAMERA;
+    sc.cell.perception.extrinsics = HAND_ONLY_CAMERA;
+}
+
 fn run_model(name: &str, sets: &[(&str, f64)], body: bool) -> sim::SimRun {
     let (mut sc, dir) = scenario(name);
     sc.cell.operator.infer_body = body;
     if !body {
         // As before the body model: no tool either.
         sc.cell.robot.tool = nodes::cell::ToolKind::None;
+        as_before_the_body_model(&mut sc);
     }
     let sets: Vec<(String, f64)> = sets.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     launch::harness::tune::apply(&mut sc.cell.planner, &sets).unwrap();
@@ -350,11 +368,30 @@ fn the_path_bends_round_a_resting_hand_and_the_robot_passes_without_stopping() {
         trace_every: 1,
         ..SimOptions::default()
     };
-    let body = sim::run(&sc, &dir, &opts).unwrap().metrics;
+    let run = sim::run(&sc, &dir, &opts).unwrap();
+    let body = run.metrics.clone();
     assert!(body.completed && body.limit_violations == 0, "{body:?}");
     assert_eq!(body.robot_caused, 0, "{body:?}");
+    // It waits in one piece: alpha does not chatter between stop and go while the person
+    // rests there (the stopping rules' restart wait, `avoidance.restart_s`; without it the
+    // estimate's jitter restarts and halts the robot a dozen times).
+    let crossings = |r: &sim::SimRun| {
+        r.trace
+            .windows(2)
+            .filter(|w| w[1].hand.is_some() && ((w[0].alpha < 0.05) != (w[1].alpha < 0.05)))
+            .count()
+    };
+    assert!(crossings(&run) <= 6, "{} crossings", crossings(&run));
+    let mut eager = sc.clone();
+    eager.cell.planner.avoidance.restart_s = 0.0;
+    let eager = sim::run(&eager, &dir, &opts).unwrap();
+    assert!(crossings(&eager) >= 15, "{} crossings", crossings(&eager));
     let mut sc = sc;
     sc.cell.operator.infer_body = false;
+    // The hand-only rules' own bending: no marker hidden behind the robot, and no restart
+    // wait after a halt (both came with the body model).
+    sc.sim_camera.line_of_sight = false;
+    sc.cell.planner.avoidance.restart_s = 0.0;
     let r = sim::run(&sc, &dir, &opts).unwrap();
     let m = &r.metrics;
     assert!(m.completed && m.limit_violations == 0, "{m:?}");
@@ -535,6 +572,7 @@ fn a_tool_on_the_flange_is_part_of_the_arm() {
     };
     // The hand alone: the subject is the tool's capsule against the hand.
     plain.cell.operator.infer_body = false;
+    as_before_the_body_model(&mut plain);
     let mut tooled = plain.clone();
     tooled.cell.robot = nodes::cell::RobotCell::custom(0.2, 0.04);
     tooled.validate().unwrap();
@@ -579,6 +617,7 @@ fn the_arm_rule_stops_the_forearm_short_of_a_hand_the_flange_never_nears() {
         // The hand alone (the arm rule's subject; the body model is judged elsewhere).
         let mut sc = sc.clone();
         sc.cell.operator.infer_body = false;
+        as_before_the_body_model(&mut sc);
         let sc = &sc;
         let dir = path.parent().unwrap();
         let r = sim::run(sc, dir, &SimOptions::default()).unwrap();

@@ -156,11 +156,57 @@ pub struct BodyCapsule {
     pub reserved: u32,
 }
 
+/// One body point's track in an estimate (`docs/design.md` §11): the marker worn there and its
+/// filter's estimate, at the estimate's time and its horizons.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("hrc::BodyPoint/v1")]
+pub struct BodyPoint {
+    /// Mean (m, base frame).
+    pub mean: [f64; 3],
+    /// Covariance, row-major (m²).
+    pub cov: [f64; 9],
+    /// Velocity (m/s).
+    pub velocity: [f64; 3],
+    /// Seconds since its marker's newest accepted observation (infinite without a track).
+    pub age_s: f64,
+    /// Predicted means at the estimate's horizons.
+    pub pred_mean: [[f64; 3]; MAX_PREDICTIONS],
+    /// Predicted covariances, row-major.
+    pub pred_cov: [[f64; 9]; MAX_PREDICTIONS],
+    /// One of [`track_status`].
+    pub status: u32,
+    /// The marker's id, or [`BodyPoint::NO_MARKER`].
+    pub marker_id: u32,
+}
+
+impl BodyPoint {
+    /// `marker_id` of a point no marker is worn on.
+    pub const NO_MARKER: u32 = u32::MAX;
+}
+
+impl Default for BodyPoint {
+    /// No marker, no track.
+    fn default() -> Self {
+        Self {
+            mean: [0.0; 3],
+            cov: [0.0; 9],
+            velocity: [0.0; 3],
+            age_s: f64::INFINITY,
+            pred_mean: [[0.0; 3]; MAX_PREDICTIONS],
+            pred_cov: [[0.0; 9]; MAX_PREDICTIONS],
+            status: track_status::NO_TRACK,
+            marker_id: Self::NO_MARKER,
+        }
+    }
+}
+
 /// The person's estimate in the robot base frame (`docs/design.md` §4, §11): the tracked hand
-/// with multistep predictions, and the person's capsules (measured or inferred around it).
+/// with multistep predictions, every marked body point, and the person's capsules (measured,
+/// or inferred around what is seen).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("hrc::ObstacleEstimate/v2")]
+#[type_name("hrc::ObstacleEstimate/v3")]
 pub struct ObstacleEstimate {
     /// Header (inherits the observation's stamps when an observation caused it).
     pub header: Header,
@@ -191,6 +237,10 @@ pub struct ObstacleEstimate {
     /// The person's capsules (count `n_capsules`; none when perception has no operator model
     /// or no track).
     pub capsules: [BodyCapsule; MAX_BODY_CAPSULES],
+    /// The body points, indexed as `body::Point` (pelvis, neck, head, right shoulder, elbow,
+    /// wrist, left shoulder, elbow, wrist); the predictions share `horizon_s` and
+    /// `n_predictions`.
+    pub points: [BodyPoint; BODY_POINTS],
 }
 
 impl ObstacleEstimate {
@@ -198,6 +248,12 @@ impl ObstacleEstimate {
     /// bridge guards against and the views draw).
     pub fn tracks_hand(&self) -> bool {
         matches!(self.status, track_status::VALID | track_status::COASTING)
+    }
+
+    /// Whether it places any of the person: the hand, or capsules of the body (built only
+    /// from tracked points).
+    pub fn tracks_person(&self) -> bool {
+        self.tracks_hand() || self.n_capsules > 0
     }
 }
 

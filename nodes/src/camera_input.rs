@@ -85,6 +85,9 @@ impl Stats {
 pub struct Detection {
     detector: TagDetector,
     markers: Pub<MarkerObservation>,
+    /// The tag ids to look for (the cell's markers; the hand's first).
+    ids: Vec<u32>,
+    found: Vec<(u32, vision::TagObservation)>,
     /// The frame being processed (reused).
     pub frame: Frame,
     /// Statistics.
@@ -92,12 +95,19 @@ pub struct Detection {
 }
 
 impl Detection {
-    /// A detector for the cell's camera, publishing on `markers`.
-    pub fn new(camera: &CameraCalibration, markers: Pub<MarkerObservation>) -> Result<Self> {
+    /// A detector for the cell's camera looking for the tags `ids` (the cell's markers),
+    /// publishing on `markers`.
+    pub fn new(
+        camera: &CameraCalibration,
+        ids: &[u32],
+        markers: Pub<MarkerObservation>,
+    ) -> Result<Self> {
         let detector = camera.detector()?;
         Ok(Self {
             detector,
             markers,
+            ids: ids.to_vec(),
+            found: Vec::with_capacity(ids.len()),
             frame: Frame::default(),
             stats: Stats::default(),
         })
@@ -108,31 +118,34 @@ impl Detection {
         self.detector.intrinsics()
     }
 
-    /// Detect the marker in `self.frame`; an observation is published and returned with the
-    /// frame's stamps (Capture, CameraOut).
-    pub fn process(&mut self, frame_header: &Header) -> Result<Option<MarkerObservation>> {
+    /// Detect the markers in `self.frame`: one observation per tag found is published, with
+    /// the frame's stamps (Capture, CameraOut), and returned (the hand's first when found).
+    pub fn process(&mut self, frame_header: &Header) -> Result<Vec<MarkerObservation>> {
         let t0 = now_ns();
-        let r = self.detector.detect(&self.frame);
+        let r = self
+            .detector
+            .detect_ids(&self.frame, &self.ids, &mut self.found);
         let us = (now_ns().saturating_sub(t0) / 1000).clamp(1, 10_000_000);
         self.stats.detect_us.saturating_record(us);
-        let obs = match r {
-            Ok(o) => o,
-            Err(e) => {
-                tracing::trace!("frame {}: {e}", frame_header.seq);
-                return Ok(None);
-            }
-        };
-        let mut h = Header::new(0);
-        h.inherit(frame_header);
-        h.source_seq = self.markers.next_seq();
-        let mut msg = MarkerObservation {
-            header: h,
-            position_cam: obs.pose.translation.into(),
-            marker_id: self.detector.config().tag_id,
-            reserved: 0,
-        };
-        msg.header.seq = self.markers.send(msg)?;
-        Ok(Some(msg))
+        if let Err(e) = r {
+            tracing::trace!("frame {}: {e}", frame_header.seq);
+            return Ok(Vec::new());
+        }
+        let mut out = Vec::with_capacity(self.found.len());
+        for (id, obs) in &self.found {
+            let mut h = Header::new(0);
+            h.inherit(frame_header);
+            h.source_seq = self.markers.next_seq();
+            let mut msg = MarkerObservation {
+                header: h,
+                position_cam: obs.pose.translation.into(),
+                marker_id: *id,
+                reserved: 0,
+            };
+            msg.header.seq = self.markers.send(msg)?;
+            out.push(msg);
+        }
+        Ok(out)
     }
 
     /// Count a frame the source could not decode.

@@ -10,6 +10,7 @@
 //! | `[robot]` | the tool on the flange | [`RobotCell`] |
 //! | `[workspace]` | the one box the commanded flange stays in (planner and bridge) | [`panda::Workspace`] |
 //! | `[operator]` | where the person stands, and the body inferred around the hand's marker | [`body::infer::Operator`] |
+//! | `[[markers]]` | which marker id is worn on which body point (`id`, `point`) | [`perception::MarkerMap`] |
 //!
 //! A scenario of the simulator is a cell plus a simulated world (`sim_robot::scenario`); the
 //! processes of the control PC read only this. Every table but `[task]` has defaults; unknown
@@ -55,6 +56,14 @@ pub struct CellConfig {
     /// Where the operator stands and how their body is inferred around the hand's marker.
     #[serde(default)]
     pub operator: body::infer::Operator,
+    /// `[[markers]]`: which marker id is worn on which body point (default: marker 0 on the
+    /// right wrist, the paper's setup).
+    #[serde(default = "hand_marker")]
+    pub markers: Vec<perception::MarkerMap>,
+}
+
+fn hand_marker() -> Vec<perception::MarkerMap> {
+    perception::MarkerMap::HAND_ONLY.to_vec()
 }
 
 /// `[camera]`: the camera's calibration (`docs/calibration.md`) and the marker it looks for.
@@ -219,6 +228,9 @@ impl CellConfig {
         self.camera.validate().map_err(anyhow::Error::msg)?;
         self.robot.validate().map_err(anyhow::Error::msg)?;
         self.operator.validate().map_err(anyhow::Error::msg)?;
+        perception::person::validate_markers(&self.markers).map_err(|e| {
+            anyhow::anyhow!("{}", e.to_string().replace("field `markers", "`markers"))
+        })?;
         self.workspace.validate().map_err(anyhow::Error::msg)?;
         Ok(())
     }
@@ -226,10 +238,12 @@ impl CellConfig {
     /// The cell's tracker: its `[perception]` settings, inferring the person's body from the
     /// `[operator]` station (unless `infer_body = false`). The perception process and the
     /// lockstep simulation both build it here.
-    pub fn tracker(&self) -> Result<perception::Tracker> {
-        let mut t = perception::Tracker::new(self.perception.clone())?;
-        t.set_operator(self.operator.infer_body.then_some(self.operator));
-        Ok(t)
+    pub fn tracker(&self) -> Result<perception::PersonTracker> {
+        Ok(perception::PersonTracker::new(
+            self.perception.clone(),
+            &self.markers,
+            self.operator.infer_body.then_some(self.operator),
+        )?)
     }
 
     /// Nominal task time: passes × pass time (s).

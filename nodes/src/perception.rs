@@ -17,7 +17,7 @@ use msgs::frames::FrameSub;
 use msgs::ipc::{Ipc, Pub, Svc};
 use msgs::{Header, ObstacleEstimate, Stage, topics};
 use nalgebra::Vector3;
-use perception::{MarkerObservation, Tracker};
+use perception::{MarkerObservation, PersonTracker};
 use serde::Deserialize;
 use vision::FrameSource;
 
@@ -52,22 +52,46 @@ impl Default for PerceptionNodeConfig {
 
 /// The tracker and the estimate publisher.
 struct Track {
-    tracker: Tracker,
+    tracker: PersonTracker,
     out: Pub<ObstacleEstimate>,
     period_s: f64,
     last_pub: u64,
+    /// The newest reception fed to the tracker (ns).
+    last_rx: u64,
 }
 
 impl Track {
-    /// Feed an observation received at `rx` and publish the estimate it caused.
-    fn observe(&mut self, m: &msgs::MarkerObservation, rx: u64) -> Result<()> {
-        let now = ns_to_s(rx);
+    /// Feed a frame's observations (the hand's first when found), received at `rx`, and
+    /// publish the estimate they caused.
+    fn observe_frame(&mut self, ms: &[msgs::MarkerObservation], rx: u64) -> Result<()> {
+        for m in ms {
+            self.feed(m, rx);
+        }
+        match ms.first() {
+            Some(m) => self.publish(m, rx),
+            None => Ok(()),
+        }
+    }
+
+    /// Feed an observation received at `rx` to its marker's filter.
+    fn feed(&mut self, m: &msgs::MarkerObservation, rx: u64) {
         let obs = MarkerObservation {
             capture_time: capture_s(&m.header),
             position_cam: Vector3::from(m.position_cam),
         };
-        // Refused input (non-finite, out of order, outliers) is counted by the tracker.
-        let _ = self.tracker.observe(&obs, now);
+        // Refused input (non-finite, out of order, outliers, unknown markers) is counted by
+        // the tracker.
+        self.last_rx = self.last_rx.max(rx);
+        let _ = self
+            .tracker
+            .observe(m.marker_id, &obs, ns_to_s(self.last_rx));
+    }
+
+    /// Publish the estimate at `rx`, caused by observation `m`.
+    fn publish(&mut self, m: &msgs::MarkerObservation, rx: u64) -> Result<()> {
+        // At the newest reception fed (a frame's other markers may have come after `m`): the
+        // tracker's clock never goes back.
+        let now = ns_to_s(rx.max(self.last_rx));
         let mut e = wire::estimate_to_msg(&self.tracker.estimate(now)?);
         e.header.inherit(&m.header);
         e.header.source_seq = m.header.seq;
@@ -116,8 +140,21 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
         out: ipc.publisher(topics::OBSTACLE)?,
         period_s: cfg.period_s,
         last_pub: 0,
+        last_rx: 0,
     };
-    tracing::info!(?input, "perception up");
+    let hand_id = track.tracker.markers().next().map_or(0, |m| m.id);
+    let ids: Vec<u32> = track.tracker.markers().map(|m| m.id).collect();
+    if input != Input::Markers {
+        // The camera path finds every tag of [[markers]]; `camera.detector.tag_id` names the
+        // hand's, which must be the right wrist's marker.
+        let tag = cell.camera.detector.tag_id;
+        anyhow::ensure!(
+            tag == hand_id,
+            "camera.detector.tag_id is {tag} but the right wrist's marker in [[markers]] is \
+             {hand_id}: the two name the same (the hand's) tag"
+        );
+    }
+    tracing::info!(?input, markers = ?track.tracker.markers().collect::<Vec<_>>(), "perception up");
     msgs::health::ready("perception up");
     let waitset = WaitSetBuilder::new().create::<Svc>().context("WaitSet")?;
     let _tick = waitset
@@ -133,8 +170,19 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
                 if woke {
                     markers.clear_events();
                 }
+                // Every marker of a frame arrives together: feed them all, then publish one
+                // estimate, stamped by the hand's observation when it is among them.
+                let mut cause: Option<(msgs::MarkerObservation, u64)> = None;
                 while let Some(m) = markers.receive()? {
-                    track.observe(&m, now_ns())?;
+                    let rx = now_ns();
+                    track.feed(&m, rx);
+                    let hand = m.marker_id == hand_id;
+                    if cause.is_none_or(|(c, _)| hand || c.marker_id != hand_id) {
+                        cause = Some((m, rx));
+                    }
+                }
+                if let Some((m, rx)) = cause {
+                    track.publish(&m, rx)?;
                 }
                 track.tick()?;
                 Ok(true)
@@ -142,7 +190,7 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
             tracing::info!(?r, "perception stopped");
         }
         Input::Frames => {
-            let mut det = Detection::new(&cell.camera, ipc.publisher(topics::MARKERS)?)?;
+            let mut det = Detection::new(&cell.camera, &ids, ipc.publisher(topics::MARKERS)?)?;
             let frames = FrameSub::new(&ipc)?;
             let on_frame = waitset
                 .attach_notification(frames.listener())
@@ -155,9 +203,7 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
                     let rx = now_ns();
                     det.frame.width = fh.width;
                     det.frame.height = fh.height;
-                    if let Some(m) = det.process(&fh.header)? {
-                        track.observe(&m, rx)?;
-                    }
+                    track.observe_frame(&det.process(&fh.header)?, rx)?;
                 }
                 track.tick()?;
                 Ok(true)
@@ -166,7 +212,7 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
             tracing::info!(?r, "perception stopped");
         }
         Input::Directory | Input::V4l => {
-            let mut det = Detection::new(&cell.camera, ipc.publisher(topics::MARKERS)?)?;
+            let mut det = Detection::new(&cell.camera, &ids, ipc.publisher(topics::MARKERS)?)?;
             let mut src = open_source(input, &cfg.camera, det.intrinsics())?;
             let paced = input == Input::Directory;
             let (mut first, start) = (None::<u64>, now_ns());
@@ -198,9 +244,7 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
                 }
                 let rx = now_ns();
                 h.stamp(Stage::CameraOut, rx);
-                if let Some(m) = det.process(&h)? {
-                    track.observe(&m, rx)?;
-                }
+                track.observe_frame(&det.process(&h)?, rx)?;
                 track.tick()?;
             }
             det.report();

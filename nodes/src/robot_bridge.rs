@@ -152,14 +152,14 @@ pub fn setpoint_in(sp: &msgs::Setpoint) -> SetpointIn {
     }
 }
 
-/// The estimate message as the bridge stage's input (the hand and the body around it only
-/// while it is tracked).
+/// The estimate message as the bridge stage's input: the hand while it is tracked, and the
+/// person's capsules (built from tracked points only) whenever there are any.
 pub fn obstacle_in(e: &msgs::ObstacleEstimate) -> ObstacleIn {
     let tracked = e.tracks_hand();
     ObstacleIn {
         stamp: e.time_s,
         hand: tracked.then(|| Vector3::from(e.mean)),
-        body: if tracked {
+        body: if e.tracks_person() {
             crate::wire::body_from_msg(e)
         } else {
             body::Body::EMPTY

@@ -15,12 +15,7 @@ pub fn estimate_to_msg(e: &ObstacleEstimate) -> msgs::ObstacleEstimate {
         age_s: e.age_s,
         mean: e.mean.into(),
         velocity: e.velocity.into(),
-        status: match e.status {
-            TrackStatus::NoTrack => track_status::NO_TRACK,
-            TrackStatus::Valid => track_status::VALID,
-            TrackStatus::Coasting => track_status::COASTING,
-            TrackStatus::Lost => track_status::LOST,
-        },
+        status: status_code(e.status),
         ..Default::default()
     };
     m.cov.copy_from_slice(e.cov.transpose().as_slice());
@@ -32,6 +27,7 @@ pub fn estimate_to_msg(e: &ObstacleEstimate) -> msgs::ObstacleEstimate {
         m.pred_cov[i].copy_from_slice(p.cov.transpose().as_slice());
     }
     m.n_predictions = n as u32;
+    let n_pred = n;
     let caps = e.body.capsules();
     let n = caps.len().min(msgs::MAX_BODY_CAPSULES);
     for (slot, c) in m.capsules.iter_mut().zip(&caps[..n]) {
@@ -45,7 +41,43 @@ pub fn estimate_to_msg(e: &ObstacleEstimate) -> msgs::ObstacleEstimate {
         };
     }
     m.n_capsules = n as u32;
+    for (slot, p) in m.points.iter_mut().zip(&e.points) {
+        *slot = msgs::BodyPoint {
+            mean: p.mean.into(),
+            velocity: p.velocity.into(),
+            age_s: p.age_s,
+            status: status_code(p.status),
+            marker_id: p.marker_id.unwrap_or(msgs::BodyPoint::NO_MARKER),
+            ..Default::default()
+        };
+        slot.cov.copy_from_slice(p.cov.transpose().as_slice());
+        for (i, pr) in p.predictions[..p.n_predictions.min(n_pred)]
+            .iter()
+            .enumerate()
+        {
+            slot.pred_mean[i] = pr.mean.into();
+            slot.pred_cov[i].copy_from_slice(pr.cov.transpose().as_slice());
+        }
+    }
     m
+}
+
+fn status_code(s: TrackStatus) -> u32 {
+    match s {
+        TrackStatus::NoTrack => track_status::NO_TRACK,
+        TrackStatus::Valid => track_status::VALID,
+        TrackStatus::Coasting => track_status::COASTING,
+        TrackStatus::Lost => track_status::LOST,
+    }
+}
+
+fn status_of(code: u32) -> TrackStatus {
+    match code {
+        track_status::VALID => TrackStatus::Valid,
+        track_status::COASTING => TrackStatus::Coasting,
+        track_status::LOST => TrackStatus::Lost,
+        _ => TrackStatus::NoTrack,
+    }
 }
 
 /// The person's capsules of a payload: the valid ones (a known part, finite numbers, a
@@ -73,11 +105,7 @@ pub fn body_from_msg(m: &msgs::ObstacleEstimate) -> body::Body {
 
 /// A payload as the tracker's estimate type (what the planner stage takes).
 pub fn estimate_from_msg(m: &msgs::ObstacleEstimate) -> ObstacleEstimate {
-    let empty = perception::Prediction {
-        horizon_s: 0.0,
-        mean: Vector3::zeros(),
-        cov: Matrix3::zeros(),
-    };
+    let empty = perception::Prediction::NONE;
     let mut e = ObstacleEstimate {
         status: TrackStatus::NoTrack,
         time: m.time_s,
@@ -88,13 +116,9 @@ pub fn estimate_from_msg(m: &msgs::ObstacleEstimate) -> ObstacleEstimate {
         predictions: [empty; perception::tracker::MAX_HORIZONS],
         n_predictions: 0,
         body: body_from_msg(m),
+        points: [perception::PointTrack::NONE; body::POINTS],
     };
-    e.status = match m.status {
-        track_status::VALID => TrackStatus::Valid,
-        track_status::COASTING => TrackStatus::Coasting,
-        track_status::LOST => TrackStatus::Lost,
-        _ => TrackStatus::NoTrack,
-    };
+    e.status = status_of(m.status);
     e.age_s = m.age_s;
     e.mean = Vector3::from(m.mean);
     e.cov = Matrix3::from_row_slice(&m.cov);
@@ -108,6 +132,31 @@ pub fn estimate_from_msg(m: &msgs::ObstacleEstimate) -> ObstacleEstimate {
         e.predictions[i].cov = Matrix3::from_row_slice(&m.pred_cov[i]);
     }
     e.n_predictions = n;
+    for (p, q) in e.points.iter_mut().zip(&m.points) {
+        p.marker_id = (q.marker_id != msgs::BodyPoint::NO_MARKER).then_some(q.marker_id);
+        p.status = status_of(q.status);
+        p.age_s = q.age_s;
+        p.mean = Vector3::from(q.mean);
+        p.cov = Matrix3::from_row_slice(&q.cov);
+        p.velocity = Vector3::from(q.velocity);
+        p.n_predictions = n;
+        for i in 0..n {
+            p.predictions[i] = perception::Prediction {
+                horizon_s: m.horizon_s[i],
+                mean: Vector3::from(q.pred_mean[i]),
+                cov: Matrix3::from_row_slice(&q.pred_cov[i]),
+            };
+        }
+        // A point whose numbers are not finite places nothing.
+        let finite = p
+            .mean
+            .iter()
+            .chain(p.velocity.iter())
+            .all(|v| v.is_finite());
+        if !finite {
+            p.status = TrackStatus::NoTrack;
+        }
+    }
     e
 }
 
@@ -166,6 +215,31 @@ mod tests {
         assert!(b.capsules().iter().all(|c| c.is_finite()));
         m.n_capsules = 1000; // a count beyond the array is bounded
         assert!(body_from_msg(&m).len() <= msgs::MAX_BODY_CAPSULES);
+        // Every body point travels with its marker, status, age and predictions; a point with
+        // a non-finite number arrives untracked.
+        let k = body::Point::LeftElbow as usize;
+        e.points[k] = perception::PointTrack {
+            marker_id: Some(7),
+            status: TrackStatus::Valid,
+            age_s: 0.02,
+            mean: Vector3::new(0.9, 0.2, 0.3),
+            cov: Matrix3::identity() * 1e-4,
+            velocity: Vector3::new(0.0, 0.1, 0.0),
+            n_predictions: 2,
+            ..e.points[k]
+        };
+        e.points[k].predictions[1] = perception::Prediction {
+            horizon_s: 0.1,
+            mean: Vector3::new(0.9, 0.21, 0.3),
+            cov: Matrix3::identity() * 2e-4,
+        };
+        let back = estimate_from_msg(&estimate_to_msg(&e));
+        assert_eq!(back.points[k], e.points[k]);
+        assert_eq!(back.points[0].marker_id, None);
+        assert_eq!(back.points[0].status, TrackStatus::NoTrack);
+        let mut m = estimate_to_msg(&e);
+        m.points[k].mean[1] = f64::INFINITY;
+        assert_eq!(estimate_from_msg(&m).points[k].status, TrackStatus::NoTrack);
         for m in [
             Mode::Tracking,
             Mode::StaleSetpoint,

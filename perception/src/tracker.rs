@@ -72,13 +72,17 @@ impl Extrinsics {
 }
 
 impl Default for Extrinsics {
-    /// A camera 1.5 m in front of the robot base and 0.9 m up, looking back and down at the
-    /// workspace centre (0.5, 0, 0.35) m: optical axis (z) along (−0.876, 0, −0.482), image x
-    /// along +y.
+    /// A camera on the operator's working side (their right, +y at the default station), 1.6 m
+    /// to the side of the robot's base and 1.2 m up, 0.9 m along x, looking across and down at
+    /// (0.55, 0, 0.25) m: neither the person's trunk nor the robot's base stands between it and
+    /// the right hand in most of the bench, where a camera behind the operator (looking at
+    /// the robot over their shoulder) loses the hand behind their head and trunk
+    /// (`docs/results.md`). Optical axis (z) along (−0.35, −1.6, −0.95)/|·|, image x along
+    /// the base x axis (tilted).
     fn default() -> Self {
         Self {
-            translation_m: [1.5, 0.0, 0.9],
-            rpy_rad: [-2.073_639_537_9, 0.0, std::f64::consts::FRAC_PI_2],
+            translation_m: [0.9, 1.6, 1.2],
+            rpy_rad: [2.099008222013866, 0.09451461383143107, -0.16034440221444415],
         }
     }
 }
@@ -235,6 +239,15 @@ pub struct Prediction {
     pub cov: Matrix3<f64>,
 }
 
+impl Prediction {
+    /// An unused slot.
+    pub const NONE: Self = Self {
+        horizon_s: 0.0,
+        mean: Vector3::new(0.0, 0.0, 0.0),
+        cov: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+}
+
 /// The obstacle estimate handed to the planner.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObstacleEstimate {
@@ -254,9 +267,66 @@ pub struct ObstacleEstimate {
     pub predictions: [Prediction; MAX_HORIZONS],
     /// Number of predictions.
     pub n_predictions: usize,
-    /// The person's capsules around the hand (empty without an operator model or a track;
-    /// `docs/design.md` §11).
+    /// The person's capsules (empty without an operator model or a track; `docs/design.md`
+    /// §11; set by [`crate::PersonTracker`]).
     pub body: body::Body,
+    /// Every body point's track, indexed by [`body::Point`] (no marker: `marker_id` `None`,
+    /// no track; set by [`crate::PersonTracker`]).
+    pub points: [PointTrack; body::POINTS],
+}
+
+/// One body point's track in an estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointTrack {
+    /// The marker worn there (`None`: no marker on this point).
+    pub marker_id: Option<u32>,
+    /// Track status.
+    pub status: TrackStatus,
+    /// Time since the newest accepted frame of this marker (s); infinite without a track.
+    pub age_s: f64,
+    /// Mean (m, base frame).
+    pub mean: Vector3<f64>,
+    /// Covariance (m²).
+    pub cov: Matrix3<f64>,
+    /// Velocity (m/s).
+    pub velocity: Vector3<f64>,
+    /// Predictions (the estimate's horizons); the first `n_predictions` are valid.
+    pub predictions: [Prediction; MAX_HORIZONS],
+    /// Number of predictions.
+    pub n_predictions: usize,
+}
+
+impl PointTrack {
+    /// No marker, no track.
+    pub const NONE: Self = Self {
+        marker_id: None,
+        status: TrackStatus::NoTrack,
+        age_s: f64::INFINITY,
+        mean: Vector3::new(0.0, 0.0, 0.0),
+        cov: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        velocity: Vector3::new(0.0, 0.0, 0.0),
+        predictions: [Prediction::NONE; MAX_HORIZONS],
+        n_predictions: 0,
+    };
+
+    /// The track of a single filter's estimate (no marker id).
+    pub fn of(e: &ObstacleEstimate) -> Self {
+        Self {
+            marker_id: None,
+            status: e.status,
+            age_s: e.age_s,
+            mean: e.mean,
+            cov: e.cov,
+            velocity: e.velocity,
+            predictions: e.predictions,
+            n_predictions: e.n_predictions,
+        }
+    }
+
+    /// Whether it places the point: tracked, or coasting on its last frames.
+    pub fn tracked(&self) -> bool {
+        matches!(self.status, TrackStatus::Valid | TrackStatus::Coasting)
+    }
 }
 
 impl ObstacleEstimate {
@@ -299,6 +369,12 @@ pub enum InputError {
         /// Capture time.
         capture: f64,
     },
+    /// A marker the cell's map does not have.
+    #[error("marker {id} is not in the cell's [[markers]]")]
+    UnknownMarker {
+        /// Its id.
+        id: u32,
+    },
     /// The query clock went backwards.
     #[error("now = {now} is before the previous query time {previous}")]
     ClockBackwards {
@@ -328,6 +404,8 @@ pub struct Counters {
     pub stale: u64,
     /// Refused: clock went backwards.
     pub clock_backwards: u64,
+    /// Refused: a marker id the cell's map does not have.
+    pub unknown_marker: u64,
 }
 
 // Inline on purpose: a box would put a heap allocation on every track restart and rewind.
@@ -373,7 +451,6 @@ pub struct Tracker {
     last_rejected: Option<(f64, Vector3<f64>)>,
     last_now: f64,
     counters: Counters,
-    operator: Option<body::infer::Operator>,
 }
 
 impl Tracker {
@@ -395,7 +472,6 @@ impl Tracker {
             last_rejected: None,
             last_now: f64::NEG_INFINITY,
             counters: Counters::default(),
-            operator: None,
             cfg,
         })
     }
@@ -593,11 +669,7 @@ impl Tracker {
     /// The estimate at `now` with its predictions (the filter itself is not changed).
     pub fn estimate(&mut self, now: f64) -> Result<ObstacleEstimate, InputError> {
         self.check_now(now)?;
-        let empty = Prediction {
-            horizon_s: 0.0,
-            mean: Vector3::zeros(),
-            cov: Matrix3::zeros(),
-        };
+        let empty = Prediction::NONE;
         let mut out = ObstacleEstimate {
             status: TrackStatus::NoTrack,
             time: now,
@@ -608,6 +680,7 @@ impl Tracker {
             predictions: [empty; MAX_HORIZONS],
             n_predictions: 0,
             body: body::Body::EMPTY,
+            points: [PointTrack::NONE; body::POINTS],
         };
         let Some(f) = &self.filter else {
             return Ok(out);
@@ -637,18 +710,7 @@ impl Tracker {
             };
         }
         out.n_predictions = self.cfg.horizons_s.len();
-        if let Some(op) = &self.operator
-            && out.status != TrackStatus::Lost
-        {
-            out.body = op.infer(&out.mean, &out.velocity, 0.0);
-        }
         Ok(out)
-    }
-
-    /// Infer the person's body around the hand from `operator` (the cell's station); `None`:
-    /// the estimate carries the hand alone.
-    pub fn set_operator(&mut self, operator: Option<body::infer::Operator>) {
-        self.operator = operator;
     }
 }
 
@@ -657,13 +719,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn default_camera_looks_back_at_the_workspace() {
+    fn default_camera_looks_across_at_the_workspace() {
         let iso = Extrinsics::default().isometry();
         let axis = iso.rotation * Vector3::z();
-        assert!((axis - Vector3::new(-1.0, 0.0, -0.55).normalize()).norm() < 1e-9);
-        assert!((iso.rotation * Vector3::x() - Vector3::y()).norm() < 1e-9);
-        // The workspace centre is straight ahead of the camera, 1.14 m away.
-        let p = iso.inverse_transform_point(&Vector3::new(0.5, 0.0, 0.35).into());
-        assert!((p.coords - Vector3::new(0.0, 0.0, (1.0f64 + 0.55 * 0.55).sqrt())).norm() < 1e-9);
+        let to_target = Vector3::new(0.55 - 0.9, -1.6, 0.25 - 1.2);
+        assert!((axis - to_target.normalize()).norm() < 1e-9, "{axis}");
+        // Image x lies in the plane of the base x axis and the optical axis.
+        let x = iso.rotation * Vector3::x();
+        assert!(x.dot(&Vector3::x()) > 0.9 && x.dot(&axis).abs() < 1e-9);
+        // The workspace centre is straight ahead of the camera.
+        let p = iso.inverse_transform_point(&Vector3::new(0.55, 0.0, 0.25).into());
+        assert!((p.coords - Vector3::new(0.0, 0.0, to_target.norm())).norm() < 1e-9);
     }
 }

@@ -414,6 +414,7 @@ impl Planner {
         let k_robot = self.hmm.state();
         let alpha_hat = self.speed_scale(u_robot); // eq. (9)
         let (alpha_sep, alpha_arm) = self.separation(robot); // A3, A9: the stopping rules
+        let alpha_sep = self.avoidance.restart_after_stop(alpha_sep, dt);
         self.out.alpha_sep = alpha_sep;
         self.out.alpha_arm = alpha_arm;
         let alpha_dot = self.blend_alpha(alpha_hat, alpha_sep, alpha_cap, dt); // eq. (10b)

@@ -387,12 +387,18 @@ impl Bridge {
         let hand = obstacle
             .and_then(|o| o.hand)
             .filter(|h| h.iter().all(|v| v.is_finite()));
-        // The person: the body around a tracked hand, or the hand's sphere alone.
-        let person = hand.map(|h| match obstacle {
-            Some(o) => self.cfg.ssm.person(&o.body, &h),
-            None => self.cfg.ssm.hand_body(&h),
-        });
-        let arm = hand
+        // The person: the body's capsules (around a tracked hand, or from other tracked
+        // points while the hand's marker is lost), or the hand's sphere alone.
+        let body = obstacle
+            .map(|o| o.body)
+            .filter(|b| !b.is_empty() && b.capsules().iter().all(|c| c.is_finite()));
+        let person = match (body, hand) {
+            (Some(b), _) => Some(b),
+            (None, Some(h)) => Some(self.cfg.ssm.hand_body(&h)),
+            (None, None) => None,
+        };
+        let arm = person
+            .as_ref()
             .and(joints)
             .filter(|q| q.iter().all(|v| v.is_finite()))
             .map(|q| {

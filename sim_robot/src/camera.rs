@@ -1,12 +1,16 @@
-//! The simulated camera (`docs/design.md` §6): a fixed pinhole camera observing the hand marker at a
-//! frame rate, with latency, Gaussian noise in the camera frame (larger in depth), occasional
-//! large errors (up to 4 cm, as the paper saw), burst dropouts (occlusion) and loss outside the
-//! field of view. Output: marker observations in the camera frame, stamped with their capture
-//! time, delivered `latency_s` later. Deterministic given the seed.
+//! The simulated camera (`docs/design.md` §6): a fixed pinhole camera observing the person's
+//! markers (the cell's `[[markers]]`, each by its id) at a frame rate, with latency, Gaussian
+//! noise in the camera frame (larger in depth), occasional large errors (up to 4 cm, as the
+//! paper saw), burst dropouts and loss outside the field of view, each marker with its own
+//! noise and bursts. With `line_of_sight` (on by default) a marker is hidden when the segment
+//! from the camera to it passes through one of the robot's capsules or one of the person's
+//! own capsules (those that hold the marker itself excepted: it is worn on their surface).
+//! Output: marker observations in the camera frame, stamped with their capture time, delivered
+//! `latency_s` later. Deterministic given the seed.
 //!
 //! With `source = "rendered"` the noise model is replaced by the real camera path: each frame
 //! is rendered and measured by the AprilTag detector ([`crate::imaging`]); frame rate,
-//! latency and occlusion bursts stay.
+//! latency and occlusion bursts stay. The rendered camera draws one tag: the hand's.
 
 use std::collections::VecDeque;
 
@@ -63,6 +67,8 @@ pub struct CameraConfig {
     pub render: tag_render::RenderConfig,
     /// How the marker moves on the hand (`source = "rendered"`).
     pub tag: TagMotion,
+    /// Hide a marker whose line of sight passes through the robot or the person.
+    pub line_of_sight: bool,
 }
 
 impl Default for CameraConfig {
@@ -84,6 +90,7 @@ impl Default for CameraConfig {
             max_range_m: 3.0,
             render: tag_render::RenderConfig::default(),
             tag: TagMotion::default(),
+            line_of_sight: true,
         }
     }
 }
@@ -156,6 +163,8 @@ pub struct CameraCounters {
     pub out_of_view: u64,
     /// Lost to occlusion bursts.
     pub occluded: u64,
+    /// Hidden behind the robot or the person (line of sight).
+    pub hidden: u64,
     /// Observations with a large error.
     pub large_errors: u64,
     /// Rendered frames the detector rejected.
@@ -167,17 +176,75 @@ pub struct CameraCounters {
 pub struct Delivered {
     /// The observation (capture time, camera-frame position).
     pub obs: MarkerObservation,
+    /// The marker's id.
+    pub marker_id: u32,
     /// Delivery time (s).
     pub delivery_time: f64,
+}
+
+/// Something that can stand between the camera and a marker: a capsule (m, base frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Occluder {
+    /// One end of its axis.
+    pub a: Vector3<f64>,
+    /// The other end.
+    pub b: Vector3<f64>,
+    /// Radius.
+    pub radius: f64,
+}
+
+/// What the camera has in front of it at one instant.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct View {
+    /// The markers present (id, true base-frame position).
+    pub markers: Vec<(u32, Vector3<f64>)>,
+    /// The robot's and the person's capsules.
+    pub occluders: Vec<Occluder>,
+}
+
+impl View {
+    /// One marker (id 0, the hand's) and nothing in the way; nothing at all for `None`.
+    pub fn hand(p: Option<Vector3<f64>>) -> Self {
+        Self {
+            markers: p.map(|p| (0, p)).into_iter().collect(),
+            occluders: Vec::new(),
+        }
+    }
+
+    /// Add the capsules of a body.
+    pub fn add_body(&mut self, b: &body::Body) {
+        for c in b.capsules() {
+            self.occluders.push(Occluder {
+                a: c.a,
+                b: c.b,
+                radius: c.radius,
+            });
+        }
+    }
+
+    /// Add the robot's capsules.
+    pub fn add_arm(&mut self, arm: &panda::arm::ArmPose) {
+        for (&(a, b), &radius) in arm.segments.iter().zip(&arm.radius) {
+            self.occluders.push(Occluder { a, b, radius });
+        }
+    }
+}
+
+/// Each marker's own noise and dropout process (by the marker's order of appearance).
+#[derive(Debug)]
+struct MarkerChannel {
+    id: u32,
+    rng: Rng,
+    burst_left: u64,
 }
 
 /// The simulated camera.
 #[derive(Debug)]
 pub struct SimCamera {
     cfg: CameraConfig,
-    rng: Rng,
+    seed: u64,
+    channels: Vec<MarkerChannel>,
     next_frame: u64,
-    burst_left: u64,
     queue: VecDeque<Delivered>,
     counters: CameraCounters,
     tan_h: f64,
@@ -190,9 +257,9 @@ impl SimCamera {
     pub fn new(cfg: CameraConfig, seed: u64) -> Self {
         let cap = (cfg.fps * cfg.latency_s).ceil() as usize + 4;
         Self {
-            rng: Rng::new(seed ^ 0xCA3E_7A00),
+            seed,
+            channels: Vec::new(),
             next_frame: 0,
-            burst_left: 0,
             queue: VecDeque::with_capacity(cap),
             counters: CameraCounters::default(),
             tan_h: (cfg.fov_h_deg.to_radians() / 2.0).tan(),
@@ -244,34 +311,83 @@ impl SimCamera {
             && (p.y / p.z).abs() <= self.tan_v
     }
 
-    fn expose(&mut self, t: f64, hand: Option<Vector3<f64>>) {
+    /// The channel of marker `id`, made on its first appearance (the first one's random
+    /// stream is the single-marker camera's).
+    fn channel(&mut self, id: u32) -> usize {
+        if let Some(k) = self.channels.iter().position(|c| c.id == id) {
+            return k;
+        }
+        let k = self.channels.len() as u64;
+        self.channels.push(MarkerChannel {
+            id,
+            rng: Rng::new(self.seed ^ 0xCA3E_7A00 ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+            burst_left: 0,
+        });
+        self.channels.len() - 1
+    }
+
+    /// Whether the segment from the camera to `p` passes through an occluder that does not
+    /// hold `p` itself.
+    pub fn hidden(&self, p: &Vector3<f64>, occluders: &[Occluder]) -> bool {
+        let cam = Vector3::from(self.cfg.extrinsics.translation_m);
+        occluders.iter().any(|o| {
+            let (_, _, x, y) = body::geometry::closest_segments(p, p, &o.a, &o.b);
+            if (x - y).norm() < o.radius {
+                return false; // worn on it
+            }
+            let (_, _, x, y) = body::geometry::closest_segments(&cam, p, &o.a, &o.b);
+            (x - y).norm() < o.radius
+        })
+    }
+
+    fn expose(&mut self, t: f64, view: &View) {
         self.counters.frames += 1;
-        // The occlusion process runs whether or not a hand is there.
-        if self.burst_left > 0 {
-            self.burst_left -= 1;
-        } else if self.rng.chance(self.cfg.dropout_start_prob) {
+        if view.markers.is_empty() {
+            // The first channel's dropout process runs whether or not a hand is there.
+            let k = self.channel(0);
+            self.expose_marker(t, k, None, &[]);
+            return;
+        }
+        for &(id, p) in &view.markers {
+            let k = self.channel(id);
+            self.expose_marker(t, k, Some(p), &view.occluders);
+        }
+    }
+
+    fn expose_marker(&mut self, t: f64, k: usize, at: Option<Vector3<f64>>, occ: &[Occluder]) {
+        let ch = &mut self.channels[k];
+        let id = ch.id;
+        // The occlusion process runs whether or not a marker is there.
+        if ch.burst_left > 0 {
+            ch.burst_left -= 1;
+        } else if ch.rng.chance(self.cfg.dropout_start_prob) {
             // Geometric burst length with the configured mean.
             let p = 1.0 / self.cfg.dropout_mean_frames;
             let mut n = 1;
-            while !self.rng.chance(p) && n < 10_000 {
+            while !ch.rng.chance(p) && n < 10_000 {
                 n += 1;
             }
-            self.burst_left = n - 1;
-            if hand.is_some() {
+            ch.burst_left = n - 1;
+            if at.is_some() {
                 self.counters.occluded += 1;
             }
             return;
         }
-        let noise = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal());
-        let large = self.rng.chance(self.cfg.outlier_prob);
-        let dir = Vector3::new(self.rng.normal(), self.rng.normal(), self.rng.normal());
-        let size = self.rng.range(0.01, self.cfg.outlier_max_m);
-        let Some(p_base) = hand else {
+        let noise = Vector3::new(ch.rng.normal(), ch.rng.normal(), ch.rng.normal());
+        let large = ch.rng.chance(self.cfg.outlier_prob);
+        let dir = Vector3::new(ch.rng.normal(), ch.rng.normal(), ch.rng.normal());
+        let size = ch.rng.range(0.01, self.cfg.outlier_max_m);
+        let burst = ch.burst_left > 0;
+        let Some(p_base) = at else {
             self.counters.no_hand += 1;
             return;
         };
-        if self.burst_left > 0 {
+        if burst {
             self.counters.occluded += 1;
+            return;
+        }
+        if self.cfg.line_of_sight && self.hidden(&p_base, occ) {
+            self.counters.hidden += 1;
             return;
         }
         let iso = self.cfg.extrinsics.isometry();
@@ -279,7 +395,7 @@ impl SimCamera {
             // The image decides: out of view, too small or too tilted is simply not detected.
             let p_cam = iso.inverse_transform_point(&p_base.into()).coords;
             match r.measure(t, &p_cam) {
-                Some(p) => self.deliver(t, p),
+                Some(p) => self.deliver(t, id, p),
                 None => self.counters.undetected += 1,
             }
             return;
@@ -294,35 +410,33 @@ impl SimCamera {
             p += dir.normalize() * size;
             self.counters.large_errors += 1;
         }
-        self.deliver(t, p);
+        self.deliver(t, id, p);
     }
 
     /// Queue the observation of the frame exposed at `t`, due `latency_s` later.
-    fn deliver(&mut self, t: f64, position_cam: Vector3<f64>) {
+    fn deliver(&mut self, t: f64, marker_id: u32, position_cam: Vector3<f64>) {
         self.counters.observed += 1;
         self.queue.push_back(Delivered {
             obs: MarkerObservation {
                 capture_time: t,
                 position_cam,
             },
+            marker_id,
             delivery_time: t + self.cfg.latency_s,
         });
     }
 
-    /// Expose every frame due up to `now` (the hand's true base-frame position from `hand`) and
-    /// return the next observation delivered by `now`, if any. Call until it returns `None`.
-    pub fn poll(
-        &mut self,
-        now: f64,
-        hand: impl Fn(f64) -> Option<Vector3<f64>>,
-    ) -> Option<Delivered> {
+    /// Expose every frame due up to `now` (what is in front of the camera at a frame's time
+    /// from `view`) and return the next observation delivered by `now`, if any. Call until it
+    /// returns `None`.
+    pub fn poll(&mut self, now: f64, view: impl Fn(f64) -> View) -> Option<Delivered> {
         loop {
             let t = self.next_frame as f64 / self.cfg.fps;
             if t > now {
                 break;
             }
             self.next_frame += 1;
-            self.expose(t, hand(t));
+            self.expose(t, &view(t));
         }
         if self.queue.front().is_some_and(|d| d.delivery_time <= now) {
             self.queue.pop_front()
@@ -346,7 +460,7 @@ mod tests {
         let mut out = Vec::new();
         for k in 0..(secs * 1000.0) as usize {
             let now = k as f64 * 1e-3;
-            while let Some(d) = cam.poll(now, hand) {
+            while let Some(d) = cam.poll(now, |t| View::hand(hand(t))) {
                 out.push(d);
             }
         }
@@ -449,5 +563,92 @@ mod tests {
         let c = run(cfg, 10, 5.0, still);
         assert_eq!(a, b);
         assert_ne!(a.0, c.0);
+    }
+
+    #[test]
+    fn a_marker_behind_a_capsule_is_hidden_and_one_worn_on_it_is_not() {
+        let cfg = CameraConfig {
+            outlier_prob: 0.0,
+            dropout_start_prob: 0.0,
+            ..CameraConfig::default()
+        };
+        let cam = SimCamera::new(cfg, 0);
+        let c = Vector3::from(cfg.extrinsics.translation_m);
+        let marker = Vector3::new(0.55, 0.0, 0.3);
+        // A 5 cm capsule across the line of sight, halfway.
+        let mid = (c + marker) / 2.0;
+        let across = (marker - c).cross(&Vector3::z()).normalize() * 0.2;
+        let wall = Occluder {
+            a: mid - across,
+            b: mid + across,
+            radius: 0.05,
+        };
+        assert!(cam.hidden(&marker, &[wall]));
+        // Moved 8 cm off the line: seen.
+        let off = Occluder {
+            a: wall.a + Vector3::z() * 0.08,
+            b: wall.b + Vector3::z() * 0.08,
+            ..wall
+        };
+        assert!(!cam.hidden(&marker, &[off]));
+        // The forearm the marker is worn on does not hide it, whichever way it points.
+        let forearm = Occluder {
+            a: marker,
+            b: marker + (marker - c).normalize() * -0.25,
+            radius: 0.045,
+        };
+        assert!(!cam.hidden(&marker, &[forearm]));
+        // Behind the wall, frames of marker 4 are lost and counted; with line of sight off
+        // they are seen.
+        for (los, seen) in [(true, false), (false, true)] {
+            let mut cam = SimCamera::new(
+                CameraConfig {
+                    line_of_sight: los,
+                    ..cfg
+                },
+                0,
+            );
+            let view = |_: f64| View {
+                markers: vec![(4, marker)],
+                occluders: vec![wall],
+            };
+            let mut got = Vec::new();
+            for k in 0..1000 {
+                while let Some(d) = cam.poll(k as f64 * 1e-3, view) {
+                    got.push(d);
+                }
+            }
+            assert_eq!(!got.is_empty(), seen);
+            assert!(got.iter().all(|d| d.marker_id == 4));
+            assert_eq!(cam.counters().hidden > 25, !seen);
+        }
+    }
+
+    #[test]
+    fn every_marker_has_its_own_noise_and_dropouts() {
+        let cfg = CameraConfig {
+            dropout_start_prob: 0.05,
+            ..CameraConfig::default()
+        };
+        let mut cam = SimCamera::new(cfg, 5);
+        let (a, b) = (Vector3::new(0.5, 0.0, 0.3), Vector3::new(0.7, 0.1, 0.4));
+        let view = |_: f64| View {
+            markers: vec![(0, a), (9, b)],
+            occluders: Vec::new(),
+        };
+        let mut by_id: [Vec<f64>; 2] = Default::default();
+        for k in 0..20_000 {
+            while let Some(d) = cam.poll(k as f64 * 1e-3, view) {
+                by_id[usize::from(d.marker_id == 9)].push(d.obs.capture_time);
+            }
+        }
+        // Both are seen most of the time, but not in the same frames.
+        let (na, nb) = (by_id[0].len(), by_id[1].len());
+        assert!(na > 400 && nb > 400, "{na} {nb}");
+        assert_ne!(by_id[0], by_id[1]);
+        // The first marker's frames are the single-marker camera's.
+        let (single, _) = run(cfg, 5, 20.0, |_| Some(a));
+        let times: Vec<f64> = single.iter().map(|d| d.obs.capture_time).collect();
+        assert_eq!(times, by_id[0]);
     }
 }

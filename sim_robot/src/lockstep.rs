@@ -21,7 +21,7 @@ use nodes::cell::CellConfig;
 use nodes::stages::bridge::{BridgeStage, Cycle};
 use nodes::stages::controllers::{Controller, Output};
 use nodes::stages::planner::{PlannerStage, RobotFeedback, StageRules};
-use perception::{TrackStatus, Tracker};
+use perception::TrackStatus;
 use planner::Planner;
 use robot_bridge::{Backend, BridgeConfig, Mode, ObstacleIn, SetpointIn, SsmConfig};
 use vision::DetectCounters;
@@ -217,7 +217,7 @@ pub struct Engine<'a> {
     opts: SimOptions,
     hand: crate::operator::HandTrajectory,
     camera: SimCamera,
-    tracker: Tracker,
+    tracker: perception::PersonTracker,
     stage: PlannerStage,
     bridge: BridgeStage,
     robot: SimBackend,
@@ -288,9 +288,15 @@ impl<'a> Engine<'a> {
             let person = sc.person_at(t, hand_now);
             let now = virtual_ns(t);
             let hand = &self.hand;
-            while let Some(d) = self.camera.poll(t, |tc| hand.at(tc)) {
-                let _ = self.tracker.observe(&d.obs, t); // refused input is counted by the tracker
+            let arm = arm_model.place(&panda::kinematics::Joints::from_row_slice(&q));
+            while let Some(d) = self
+                .camera
+                .poll(t, |tc| sc.view_at(tc, hand.at(tc), Some(&arm)))
+            {
+                // Refused input is counted by the tracker.
+                let _ = self.tracker.observe(d.marker_id, &d.obs, t);
                 let m = crate::processes::cell::marker_msg(
+                    d.marker_id,
                     &d.obs.position_cam,
                     virtual_ns(d.obs.capture_time),
                     now,

@@ -76,6 +76,8 @@ struct ScenarioFile {
     workspace: Option<panda::Workspace>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     operator: Option<body::infer::Operator>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    markers: Option<Vec<perception::MarkerMap>>,
     #[serde(default = "no_hand")]
     hand: HandMotion,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -91,7 +93,7 @@ fn no_hand() -> HandMotion {
 }
 
 /// The cell's tables a scenario may hold.
-const CELL_TABLES: [&str; 7] = [
+const CELL_TABLES: [&str; 8] = [
     "task",
     "planner",
     "perception",
@@ -99,6 +101,7 @@ const CELL_TABLES: [&str; 7] = [
     "robot",
     "workspace",
     "operator",
+    "markers",
 ];
 
 impl Serialize for Scenario {
@@ -119,6 +122,7 @@ impl Serialize for Scenario {
             robot: Some(c.robot),
             workspace: Some(c.workspace),
             operator: Some(c.operator),
+            markers: Some(c.markers),
             hand: self.hand.clone(),
             hand_tremor: self.hand_tremor,
             sim_camera: self.sim_camera,
@@ -177,6 +181,7 @@ impl Scenario {
             f.robot.is_some(),
             f.workspace.is_some(),
             f.operator.is_some(),
+            f.markers.is_some(),
         ];
         let cell = match &f.cell {
             Some(file) => {
@@ -205,6 +210,9 @@ impl Scenario {
                 robot: f.robot.unwrap_or_default(),
                 workspace: f.workspace.unwrap_or_default(),
                 operator: f.operator.unwrap_or_default(),
+                markers: f
+                    .markers
+                    .unwrap_or_else(|| perception::MarkerMap::HAND_ONLY.to_vec()),
             },
         };
         let s = Self {
@@ -285,6 +293,38 @@ impl Scenario {
         }
     }
 
+    /// What the camera has in front of it at `t`: the cell's markers on the person (the hand's
+    /// marker where `hand` is, the others on the person's body points; the hand's first) and,
+    /// as occluders, the person's capsules and the robot's (`arm`, when known).
+    pub fn view_at(
+        &self,
+        t: f64,
+        hand: Option<Vector3<f64>>,
+        arm: Option<&panda::arm::ArmPose>,
+    ) -> crate::camera::View {
+        let mut v = crate::camera::View::default();
+        let person = self.person_at(t, hand);
+        let wrist = body::Point::RightWrist;
+        let markers = self.cell.markers.iter().filter(|m| m.point == wrist);
+        for m in markers.chain(self.cell.markers.iter().filter(|m| m.point != wrist)) {
+            let p = match (m.point, person.as_ref()) {
+                (body::Point::RightWrist, _) if hand.is_some() => hand,
+                (point, Some(s)) => Some(s.at(point)),
+                (_, None) => None,
+            };
+            if let Some(p) = p {
+                v.markers.push((m.id, p));
+            }
+        }
+        if let Some(s) = &person {
+            v.add_body(&s.body(0.0));
+        }
+        if let Some(a) = arm {
+            v.add_arm(a);
+        }
+        v
+    }
+
     /// Check the fields that serde cannot; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -306,6 +346,14 @@ impl Scenario {
             t.validate()?;
         }
         self.sim_camera.validate()?;
+        if self.sim_camera.source == crate::camera::CameraSource::Rendered
+            && self.cell.markers.len() > 1
+        {
+            return Err(format!(
+                "sim_camera.source = \"rendered\" draws one tag, the hand's: [[markers]] has {}",
+                self.cell.markers.len()
+            ));
+        }
         self.vision().validate()?;
         Ok(())
     }

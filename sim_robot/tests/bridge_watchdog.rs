@@ -291,3 +291,58 @@ fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
         bridge.last().motion.p
     );
 }
+
+#[test]
+fn a_body_tracked_without_its_hand_still_stops_the_robot() {
+    // The monitor on; the robot cruising along y. A torso capsule (the hand's marker lost,
+    // the neck and pelvis tracked) stands across the path ahead: the bridge stops for it.
+    let run = |body: body::Body| {
+        let mut robot = SimBackend::new(PandaConfig::default());
+        let m0 = robot.read().unwrap();
+        let mut q = m0.q;
+        let cfg = BridgeConfig {
+            ssm: robot_bridge::SsmConfig {
+                enabled: true,
+                ..Default::default()
+            },
+            ..BridgeConfig::default()
+        };
+        let mut bridge = Bridge::new(cfg, &m0.pose).unwrap();
+        let (a, v) = (Vector3::new(0.45, -0.3, 0.3), Vector3::new(0.0, 0.2, 0.0));
+        let (mut t, mut sp, mut stopped) = (0.0, a, false);
+        for k in 0..5000 {
+            t += DT;
+            if k > 2500 {
+                sp += v * DT;
+            }
+            let out = *bridge.cycle(
+                t,
+                Some(&SetpointIn {
+                    stamp: t,
+                    position: sp,
+                    velocity: if k > 2500 { v } else { Vector3::zeros() },
+                }),
+                Some(&ObstacleIn {
+                    stamp: t,
+                    hand: None,
+                    body,
+                }),
+                Some(&q),
+                DT,
+            );
+            q = robot.write(&out.o_t_ee).unwrap().q;
+            stopped |= k > 2500 && out.mode == Mode::ProtectiveStop;
+        }
+        stopped
+    };
+    let torso = body::Capsule::new(
+        body::Part::Torso,
+        Vector3::new(0.45, 0.05, 0.0),
+        Vector3::new(0.45, 0.05, 0.5),
+        0.15,
+    );
+    let mut b = body::Body::EMPTY;
+    b.push(torso);
+    assert!(run(b), "the tracked body stops the robot");
+    assert!(!run(body::Body::EMPTY), "nobody there: no stop");
+}

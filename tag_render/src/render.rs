@@ -154,7 +154,9 @@ impl Noise {
 pub struct Renderer {
     cam: Intrinsics,
     cfg: RenderConfig,
-    cells: Vec<u8>,
+    /// The tags it can draw, id and cells: its own first, then those of `add_tag`.
+    tags: Vec<(u32, Vec<u8>)>,
+    family_name: &'static str,
     total_width: f64,
     cell_m: f64,
     background: Vec<f32>,
@@ -206,7 +208,8 @@ impl Renderer {
             cam,
             total_width: family.total_width as f64,
             cell_m: tag_size_m / family.width_at_border as f64,
-            cells,
+            tags: vec![(id, cells)],
+            family_name: family.name,
             acc: vec![0.0; w * h],
             tmp: vec![0.0; w * h],
             background,
@@ -237,14 +240,54 @@ impl Renderer {
         ]
     }
 
+    /// Let [`Self::render_tags`] draw tag `id` of `family` (the renderer's own) too.
+    pub fn add_tag(&mut self, family: &FamilyLayout, id: u32) -> Result<(), String> {
+        if family.name != self.family_name {
+            return Err(format!(
+                "the renderer draws {}, not {}",
+                self.family_name, family.name
+            ));
+        }
+        let cells = family
+            .cells(id)
+            .ok_or_else(|| format!("{} has no tag id {id}", family.name))?;
+        self.tags.push((id, cells));
+        Ok(())
+    }
+
     /// Render a frame: the tag at `tag` (tag → camera), or the empty scene for `None`.
     pub fn render(&mut self, tag: Option<&Isometry3<f64>>, light: &Lighting, out: &mut Frame) {
+        let id = self.tags[0].0;
+        self.render_tags(tag.map(|p| (id, *p)).as_slice(), light, out);
+    }
+
+    /// Render a frame with several tags, each `(id, pose)`: the renderer's own id or one
+    /// added with [`Self::add_tag`] (another is skipped). Later tags cover earlier ones where
+    /// they overlap.
+    pub fn render_tags(
+        &mut self,
+        tags: &[(u32, Isometry3<f64>)],
+        light: &Lighting,
+        out: &mut Frame,
+    ) {
         let (w, h) = (self.cam.width as usize, self.cam.height as usize);
         out.resize(self.cam.width, self.cam.height);
         self.acc.copy_from_slice(&self.background);
-        let mut region = None;
-        if let Some(pose) = tag {
-            region = self.draw_tag(pose);
+        let mut region: Option<(usize, usize, usize, usize)> = None;
+        for (id, pose) in tags {
+            let Some(k) = self.tags.iter().position(|(t, _)| t == id) else {
+                continue;
+            };
+            // Out for the drawing (it writes `acc`), back after.
+            let cells = std::mem::take(&mut self.tags[k].1);
+            let r = self.draw_tag(pose, &cells);
+            self.tags[k].1 = cells;
+            region = match (region, r) {
+                (Some(a), Some(b)) => {
+                    Some((a.0.min(b.0), a.1.min(b.1), a.2.max(b.2), a.3.max(b.3)))
+                }
+                (a, b) => a.or(b),
+            };
         }
         // Blur where the tag is (the background is smooth already).
         if let Some((x0, y0, x1, y1)) = region
@@ -290,8 +333,12 @@ impl Renderer {
         }
     }
 
-    /// Supersample the tag into `acc`; returns the pixel box it covers.
-    fn draw_tag(&mut self, pose: &Isometry3<f64>) -> Option<(usize, usize, usize, usize)> {
+    /// Supersample the tag with `cells` into `acc`; returns the pixel box it covers.
+    fn draw_tag(
+        &mut self,
+        pose: &Isometry3<f64>,
+        cells: &[u8],
+    ) -> Option<(usize, usize, usize, usize)> {
         let (w, h) = (self.cam.width as usize, self.cam.height as usize);
         let r = pose.rotation.to_rotation_matrix().into_inner();
         let t = pose.translation.vector;
@@ -321,7 +368,8 @@ impl Renderer {
         let (black, white) = (self.cfg.black_albedo as f32, self.cfg.white_albedo as f32);
         for y in by0..=by1 {
             for x in bx0..=bx1 {
-                let bg = self.background[y * w + x];
+                // What is there already: the background, or a tag drawn before.
+                let bg = self.acc[y * w + x];
                 let mut sum = 0f32;
                 for j in 0..s {
                     let sy = y as f64 + (j as f64 + 0.5) / s as f64 - 0.5;
@@ -334,7 +382,7 @@ impl Renderer {
                             let u = q.x / q.z / self.cell_m + tw / 2.0;
                             let vv = q.y / q.z / self.cell_m + tw / 2.0;
                             if u >= 0.0 && vv >= 0.0 && u < tw && vv < tw {
-                                let cell = self.cells[vv as usize * twu + u as usize];
+                                let cell = cells[vv as usize * twu + u as usize];
                                 v = if cell == 255 { white } else { black };
                             }
                         }

@@ -350,16 +350,37 @@ impl TagDetector {
 
     /// Detect the marker in a frame; every outcome is counted.
     pub fn detect(&mut self, frame: &Frame) -> Result<TagObservation, Rejection> {
+        let id = self.cfg.tag_id;
+        let mut found = Vec::with_capacity(1);
+        self.detect_ids(frame, &[id], &mut found)?;
+        Ok(found.swap_remove(0).1)
+    }
+
+    /// Detect every tag of `ids` in a frame (the best decode of each), into `out` (cleared
+    /// first), in `ids`' order; a frame without any is a rejection, counted as [`Self::detect`]
+    /// counts it. Each observation counts once.
+    pub fn detect_ids(
+        &mut self,
+        frame: &Frame,
+        ids: &[u32],
+        out: &mut Vec<(u32, TagObservation)>,
+    ) -> Result<(), Rejection> {
         self.counters.frames += 1;
-        let r = self.detect_inner(frame);
+        out.clear();
+        let r = self.detect_inner(frame, ids, out);
         match &r {
-            Ok(_) => self.counters.observations += 1,
+            Ok(()) => self.counters.observations += out.len() as u64,
             Err(e) => self.counters.count(e),
         }
         r
     }
 
-    fn detect_inner(&mut self, frame: &Frame) -> Result<TagObservation, Rejection> {
+    fn detect_inner(
+        &mut self,
+        frame: &Frame,
+        ids: &[u32],
+        out: &mut Vec<(u32, TagObservation)>,
+    ) -> Result<(), Rejection> {
         if !frame.is_consistent() {
             return Err(Rejection::BadFrame("inconsistent buffer".into()));
         }
@@ -375,7 +396,8 @@ impl TagDetector {
             dst[row * stride..row * stride + w].copy_from_slice(src);
         }
         let detections = self.detector.detect(&self.image);
-        let mut best: Option<(apriltag::Detection, f32)> = None;
+        // The best decode of each wanted id.
+        let mut best: Vec<Option<(apriltag::Detection, f32)>> = ids.iter().map(|_| None).collect();
         let mut wrong_id = None;
         let mut wrong_family = None;
         for det in detections {
@@ -393,30 +415,41 @@ impl TagDetector {
                 );
                 continue;
             }
-            if det.id() as u32 != self.cfg.tag_id {
+            let Some(k) = ids.iter().position(|&i| i == det.id() as u32) else {
                 wrong_id = Some(det.id() as u32);
                 continue;
-            }
+            };
             let m = det.decision_margin();
-            if best.as_ref().is_none_or(|(_, bm)| m > *bm) {
-                best = Some((det, m));
+            if best[k].as_ref().is_none_or(|(_, bm)| m > *bm) {
+                best[k] = Some((det, m));
             }
         }
-        let Some((det, margin)) = best else {
-            return Err(match (wrong_id, wrong_family) {
-                (Some(id), _) => Rejection::WrongId(id),
-                (None, Some(f)) => Rejection::WrongFamily(f),
-                (None, None) => Rejection::NoTag,
-            });
-        };
-        let hamming = det.hamming() as u32;
-        if margin < self.cfg.min_decision_margin || hamming > self.cfg.max_hamming {
-            return Err(Rejection::WeakDecode { margin, hamming });
+        let mut first_rejection = None;
+        for (k, b) in best.into_iter().enumerate() {
+            let Some((det, margin)) = b else { continue };
+            let hamming = det.hamming() as u32;
+            if margin < self.cfg.min_decision_margin || hamming > self.cfg.max_hamming {
+                first_rejection.get_or_insert(Rejection::WeakDecode { margin, hamming });
+                continue;
+            }
+            let corners = det
+                .corners()
+                .map(|[x, y]| Vector2::new(x - APRILTAG_PIXEL_OFFSET, y - APRILTAG_PIXEL_OFFSET));
+            match self.observation(corners, margin, hamming) {
+                Ok(o) => out.push((ids[k], o)),
+                Err(e) => {
+                    first_rejection.get_or_insert(e);
+                }
+            }
         }
-        let corners = det
-            .corners()
-            .map(|[x, y]| Vector2::new(x - APRILTAG_PIXEL_OFFSET, y - APRILTAG_PIXEL_OFFSET));
-        self.observation(corners, margin, hamming)
+        if !out.is_empty() {
+            return Ok(());
+        }
+        Err(first_rejection.unwrap_or(match (wrong_id, wrong_family) {
+            (Some(id), _) => Rejection::WrongId(id),
+            (None, Some(f)) => Rejection::WrongFamily(f),
+            (None, None) => Rejection::NoTag,
+        }))
     }
 
     /// Turn four corners (px, OpenCV convention, detection order) into an observation, or

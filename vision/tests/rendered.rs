@@ -262,3 +262,38 @@ fn distorted_lens_is_undistorted_before_the_pose() {
     assert!(med < 0.005);
     assert!(med_ign > 2.0 * med);
 }
+
+#[test]
+fn every_wanted_tag_of_a_frame_is_found_by_its_id() {
+    // Two tags of the person (ids 0 and 3) and a stranger (7) in one frame.
+    let cam = Intrinsics::default();
+    let mut r = Renderer::new(cam, RenderConfig::default(), &TAG36H11, 0, 0.08, 4).unwrap();
+    r.add_tag(&TAG36H11, 3).unwrap();
+    r.add_tag(&TAG36H11, 7).unwrap();
+    assert!(r.add_tag(&TAG25H9, 1).is_err(), "one family per renderer");
+    let mut det = TagDetector::new(DetectorConfig::default(), cam).unwrap();
+    let at = |x: f64, y: f64| facing_camera(&Vector3::new(x, y, 0.8), 0.2, 0.5, 0.1);
+    let tags = [
+        (0, at(-0.15, 0.0)),
+        (3, at(0.12, 0.05)),
+        (7, at(0.0, -0.12)),
+    ];
+    let mut frame = Frame::default();
+    r.render_tags(&tags, &Lighting::vary(r.config(), 0.3), &mut frame);
+    let mut found = Vec::new();
+    det.detect_ids(&frame, &[3, 0], &mut found).unwrap();
+    let ids: Vec<u32> = found.iter().map(|(i, _)| *i).collect();
+    assert_eq!(ids, [3, 0], "in the order asked, the stranger left out");
+    for (id, obs) in &found {
+        let truth = tags.iter().find(|(i, _)| i == id).unwrap().1;
+        let e = (obs.pose.translation - truth.translation.vector).norm();
+        assert!(e < 0.01, "tag {id}: {e} m off");
+    }
+    assert_eq!(det.counters().observations, 2);
+    // The single-tag call still finds its own (tag_id 0) among the others.
+    let one = det.detect(&frame).unwrap();
+    assert!((one.pose.translation - tags[0].1.translation.vector).norm() < 0.01);
+    // None of the wanted ids there: the frame is a rejection naming a stranger.
+    det.detect_ids(&frame, &[11], &mut found).unwrap_err();
+    assert!(found.is_empty());
+}

@@ -99,6 +99,11 @@ fn finite(e: &ObstacleEstimate) -> bool {
 fn points(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
     let age_s = est.age_s + (now - est.time).max(0.0);
     out.clear();
+    if matches!(est.status, TrackStatus::Lost | TrackStatus::NoTrack) {
+        // The hand's marker lost (or never seen), other body points tracked: their capsules.
+        push_body(est, now, out);
+        return;
+    }
     out.push(ObstaclePoint {
         mean: est.mean,
         cov: est.cov,
@@ -117,11 +122,27 @@ fn points(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
             capsule: None,
         });
     }
-    // The person's capsules, now (the avoidance rules' input; eq. 5 and 8 keep the hand).
+    push_body(est, now, out);
+}
+
+/// The person's capsules, now (the avoidance rules' input; eq. 5 and 8 keep the hand), aged
+/// and uncertain as the hand (the newest of the tracked points when the hand is lost).
+fn push_body(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
+    let (age, cov) = if matches!(est.status, TrackStatus::Lost | TrackStatus::NoTrack) {
+        est.points
+            .iter()
+            .filter(|p| p.tracked())
+            .map(|p| (p.age_s, p.cov))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap_or((est.age_s, est.cov))
+    } else {
+        (est.age_s, est.cov)
+    };
+    let age_s = age + (now - est.time).max(0.0);
     for c in est.body.capsules() {
         out.push(ObstaclePoint {
             mean: c.a,
-            cov: est.cov,
+            cov,
             velocity: c.velocity,
             horizon_s: 0.0,
             age_s,
@@ -179,6 +200,12 @@ impl PlannerStage {
                     self.last_valid = Some(e);
                     Some(e)
                 }
+                // The hand lost (or not seen yet), the rest of the person tracked: the body as
+                // it is seen.
+                TrackStatus::Lost | TrackStatus::NoTrack if !e.body.is_empty() => {
+                    self.lost_since = None;
+                    Some(e)
+                }
                 TrackStatus::Lost => {
                     let since = *self.lost_since.get_or_insert(now);
                     if now - since < self.rules.lost_hold_s {
@@ -221,5 +248,49 @@ mod tests {
         assert_eq!(speed_cap(Mode::StaleSetpoint, 0.4), 1.0);
         assert_eq!(speed_cap(Mode::StaleObstacle, 1.0), 0.0);
         assert_eq!(speed_cap(Mode::ProtectiveStop, 1.0), 0.0);
+    }
+
+    #[test]
+    fn a_body_tracked_without_its_hand_is_still_avoided() {
+        let cell = crate::CellConfig::load(None).unwrap();
+        let planner = crate::planner::planner_for(&cell, None).unwrap();
+        let mut stage = PlannerStage::new(Controller::BsplineHmm, planner, StageRules::default());
+        // The hand's marker long lost; an elbow and the neck tracked (their capsules).
+        let mut e = crate::wire::estimate_from_msg(&msgs::ObstacleEstimate::default());
+        e.status = TrackStatus::Lost;
+        e.age_s = 3.0;
+        e.mean = nalgebra::Vector3::new(0.5, 0.0, 0.3);
+        let k = body::Point::RightElbow as usize;
+        e.points[k].status = TrackStatus::Valid;
+        e.points[k].age_s = 0.01;
+        let mut seen = [None; body::POINTS];
+        seen[k] = Some(body::infer::Seen {
+            p: nalgebra::Vector3::new(0.7, 0.1, 0.3),
+            v: nalgebra::Vector3::zeros(),
+        });
+        e.body = body::infer::Operator::default().assemble(&seen, true, 0.0);
+        assert!(!e.body.is_empty());
+        for t in [0.0, 2.0] {
+            e.time = t;
+            stage.estimate(&e, t);
+            stage.step(t, None, 0.005).unwrap();
+            // Long after any lost-track hold: the body's capsules alone, aged as the elbow.
+            assert_eq!(stage.obstacles.len(), e.body.len());
+            assert!(stage.obstacles.iter().all(|p| p.capsule.is_some()));
+            assert!(
+                stage
+                    .obstacles
+                    .iter()
+                    .all(|p| (p.age_s - 0.01).abs() < 1e-12)
+            );
+        }
+        // Nothing tracked at all: nothing avoided once the hold is over.
+        e.body = body::Body::EMPTY;
+        for t in [2.5, 4.0] {
+            e.time = t;
+            stage.estimate(&e, t);
+            stage.step(t, None, 0.005).unwrap();
+        }
+        assert!(stage.obstacles.is_empty());
     }
 }

@@ -110,6 +110,11 @@ pub struct AvoidanceConfig {
     /// uncertainty; not the hand's point alone) is within this gap of the arm, the command holds still (m; released 0.02 m further):
     /// a person touching the robot finds it at rest, not moving away or back.
     pub contact_hold_m: f64,
+    /// A3, A9: after the stopping rules have halted the robot (their scale at 0) for a person
+    /// still seen, they must allow motion for this long without a break before it moves again
+    /// (s; 0: at once). A still person's estimate jitters by a few millimetres and centimetres
+    /// per second, which otherwise restarts and halts the robot several times a second.
+    pub restart_s: f64,
     /// A9: the arm must be able to stop before the gap between the hand's sphere and its
     /// capsules falls below this (m): the flange rule's `stop_distance_m` less the hand's and
     /// the flange capsule's radii, so both rules agree for a hand at the flange.
@@ -167,6 +172,7 @@ impl Default for AvoidanceConfig {
             guard_m: 0.14,
             guard_horizon_s: 0.1,
             contact_hold_m: 0.02,
+            restart_s: 0.2,
             hand_radius_m: panda::arm::HAND_RADIUS_M,
             arm_stop_gap_m: 0.04,
             arm_decel_ratio_min: 0.05,
@@ -273,6 +279,7 @@ impl AvoidanceConfig {
             ("box_margin_m", self.box_margin_m),
             ("guard_horizon_s", self.guard_horizon_s),
             ("contact_hold_m", self.contact_hold_m),
+            ("restart_s", self.restart_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(f, format!("must be a finite number >= 0, got {v}")));

@@ -59,6 +59,9 @@ pub struct Avoidance {
     arm_now: Option<(ArmPose, Matrix6x3<f64>)>,
     /// Holding still for a person at the arm (A10's contact hold).
     holding: bool,
+    /// Halted by the stopping rules, and how long they have allowed motion since
+    /// (`restart_s`).
+    halted: Option<f64>,
     /// The arm's closest point to each of `hand`'s points this step (when `arm_now` is set):
     /// found once, used by A9, A10 and the hold.
     contacts: Vec<ArmPoint>,
@@ -76,6 +79,7 @@ impl Avoidance {
             workspace: Workspace::default(),
             arm_now: None,
             holding: false,
+            halted: None,
             contacts: Vec::with_capacity(capacity),
         }
     }
@@ -259,6 +263,30 @@ impl Avoidance {
             1.0
         };
         (alpha_flange.min(alpha_arm), alpha_arm)
+    }
+
+    /// `restart_s` on the stopping rules' scale `alpha_sep` over a step of `dt`: once it has
+    /// reached 0 with a person seen, 0 until it has stayed above 0 for `restart_s`; with nobody
+    /// seen, no wait.
+    pub fn restart_after_stop(&mut self, alpha_sep: f64, dt: f64) -> f64 {
+        if self.hand.is_empty() || self.cfg.restart_s <= 0.0 {
+            self.halted = None;
+            return alpha_sep;
+        }
+        if alpha_sep <= 0.0 {
+            self.halted = Some(0.0);
+            return 0.0;
+        }
+        match &mut self.halted {
+            Some(clear) if *clear + dt < self.cfg.restart_s => {
+                *clear += dt;
+                0.0
+            }
+            _ => {
+                self.halted = None;
+                alpha_sep
+            }
+        }
     }
 
     /// Whether the rules see a hand this step (after [`Self::prepare`]).

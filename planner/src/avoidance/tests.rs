@@ -535,3 +535,44 @@ fn prepare_widens_a_body_capsule_by_its_part_beyond_the_hand() {
     // Evasion keeps to the hand's point: there is none here.
     assert!(a.hand.iter().all(|h| h.capsule));
 }
+
+#[test]
+fn after_a_halt_the_robot_moves_only_once_the_rules_have_allowed_it_for_restart_s() {
+    let cfg = AvoidanceConfig::default();
+    assert_eq!(cfg.restart_s, 0.2);
+    let mut a = Avoidance::new(cfg, 8);
+    let dt = 0.005;
+    // Nobody seen: no wait.
+    a.prepare(&[]);
+    assert_eq!(a.restart_after_stop(0.0, dt), 0.0);
+    assert_eq!(a.restart_after_stop(0.7, dt), 0.7);
+    a.prepare(&[point(
+        Vector3::new(0.5, 0.0, 0.3),
+        Vector3::zeros(),
+        0.003,
+        0.0,
+    )]);
+    assert_eq!(
+        a.restart_after_stop(0.7, dt),
+        0.7,
+        "not halted: as the rules say"
+    );
+    assert_eq!(a.restart_after_stop(0.0, dt), 0.0);
+    // The rules allow motion again, with a break: the wait starts over.
+    let mut held = 0;
+    for k in 0..200 {
+        let rule = if k == 20 { 0.0 } else { 0.6 };
+        if a.restart_after_stop(rule, dt) == 0.0 {
+            held += 1;
+        } else {
+            break;
+        }
+    }
+    // 20 steps, the break, then 0.2 s (40 steps) less the step that releases it.
+    assert_eq!(held, 20 + 1 + 39, "{held}");
+    assert_eq!(a.restart_after_stop(0.6, dt), 0.6);
+    // The person gone mid-wait: motion at once.
+    assert_eq!(a.restart_after_stop(0.0, dt), 0.0);
+    a.prepare(&[]);
+    assert_eq!(a.restart_after_stop(1.0, dt), 1.0);
+}

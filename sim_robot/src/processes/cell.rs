@@ -59,6 +59,7 @@ impl Default for SimCellConfig {
 /// `out_ns`, its own sequence number `seq` as its source. The lockstep recording builds it here
 /// too.
 pub fn marker_msg(
+    marker_id: u32,
     position_cam: &Vector3<f64>,
     capture_ns: u64,
     out_ns: u64,
@@ -71,7 +72,7 @@ pub fn marker_msg(
     MarkerObservation {
         header,
         position_cam: (*position_cam).into(),
-        marker_id: 0,
+        marker_id,
         reserved: 0,
     }
 }
@@ -135,6 +136,7 @@ pub fn run(common: &SimArgs) -> Result<()> {
     let rendered = sc.sim_camera.source == CameraSource::Rendered;
     // The marker camera runs in the loop; the rendered one in its own thread.
     let mut camera = SimCamera::new(sc.sim_camera, seed);
+    let arm_model = sc.cell.robot.arm();
     let clock = Arc::new(sim_frames::Clock::default());
     let frames = if rendered {
         Some(sim_frames::spawn(
@@ -235,9 +237,13 @@ pub fn run(common: &SimArgs) -> Result<()> {
         let Some(start) = t0 else { return Ok(true) };
         let t = ns_to_s(now.saturating_sub(start));
         // The marker camera runs here; the rendered one publishes frames from its thread.
-        while !rendered && let Some(d) = camera.poll(t, |tc| hand.at(tc)) {
+        let arm = arm_model.place(&panda::kinematics::Joints::from_row_slice(&meas.q));
+        while !rendered
+            && let Some(d) = camera.poll(t, |tc| sc.view_at(tc, hand.at(tc), Some(&arm)))
+        {
             let capture = start + msgs::clock::s_to_ns(d.obs.capture_time);
             markers.send(marker_msg(
+                d.marker_id,
                 &d.obs.position_cam,
                 capture,
                 now_ns(),

@@ -304,12 +304,36 @@ impl SceneModel {
             }
             e
         };
-        match tracked(est)
+        match est
+            .filter(|e| e.tracks_person())
             .map(nodes::wire::body_from_msg)
             .filter(|b| !b.is_empty())
         {
             Some(b) => entities.push(body_of("obstacle_body", &b, color(1.0, 0.3, 0.1, 0.25))),
             None => deletions.push(gone("obstacle_body")),
+        }
+        // The markers perception tracks on the person: valid ones solid, coasting ones pale.
+        let mut marks = passing("obstacle_markers");
+        for p in est.iter().flat_map(|e| e.points.iter()) {
+            let c = match p.status {
+                msgs::track_status::VALID => color(1.0, 0.9, 0.0, 1.0),
+                msgs::track_status::COASTING => color(1.0, 0.9, 0.0, 0.4),
+                _ => continue,
+            };
+            if p.marker_id != msgs::BodyPoint::NO_MARKER && p.mean.iter().all(|v| v.is_finite()) {
+                let at = Vector3::from(p.mean);
+                marks.spheres.push(sphere(
+                    &at,
+                    &UnitQuaternion::identity(),
+                    Vector3::repeat(0.025),
+                    c,
+                ));
+            }
+        }
+        if marks.spheres.is_empty() {
+            deletions.push(gone("obstacle_markers"));
+        } else {
+            entities.push(marks);
         }
         match person.filter(|b| !b.is_empty()) {
             Some(b) => entities.push(body_of("true_body", b, color(0.8, 0.0, 0.8, 0.45))),
@@ -517,6 +541,19 @@ mod tests {
                 30.0,
             )
             .body(0.0);
+        // Two tracked markers (the wrist valid, the elbow coasting) and one lost.
+        for (k, status) in [
+            (5, track_status::VALID),
+            (4, track_status::COASTING),
+            (2, track_status::LOST),
+        ] {
+            est.points[k] = msgs::BodyPoint {
+                mean: [0.4, 0.1 + 0.1 * k as f64, 0.3],
+                status,
+                marker_id: k as u32,
+                ..Default::default()
+            };
+        }
         let with = model.scene(
             1,
             None,
@@ -544,12 +581,28 @@ mod tests {
             let e = with.entities.iter().find(|e| e.id == id).unwrap();
             assert_eq!(e.lifetime.unwrap().nsec(), 200_000_000, "{id}");
         }
+        let marks = with
+            .entities
+            .iter()
+            .find(|e| e.id == "obstacle_markers")
+            .unwrap();
+        assert_eq!(
+            marks.spheres.len(),
+            2,
+            "the tracked markers, not the lost one"
+        );
         assert!(with.deletions.is_empty());
         let without = model.scene(2, None, None, None, None, None);
         let deleted: Vec<&str> = without.deletions.iter().map(|d| d.id.as_str()).collect();
         assert_eq!(
             deleted,
-            ["obstacle", "obstacle_body", "true_body", "true_hand"]
+            [
+                "obstacle",
+                "obstacle_body",
+                "obstacle_markers",
+                "true_body",
+                "true_hand"
+            ]
         );
         assert!(without.entities.iter().all(|e| e.id != "true_hand"));
     }

@@ -175,6 +175,22 @@ pub struct ObstacleRec {
     /// hand as a 4 cm sphere; derived by the recorder, absent without a track or joints).
     #[serde(default)]
     pub gap_m: Option<f64>,
+    /// The body points that wear a marker (the cell's `[[markers]]`), each with its track.
+    #[serde(default)]
+    pub points: Vec<PointRec>,
+}
+
+/// One marked body point of an estimate as recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PointRec {
+    /// The body point (`right_wrist`, `neck`, …).
+    pub point: String,
+    pub marker_id: u32,
+    pub status: String,
+    /// Seconds since the marker's newest accepted frame; absent without a track.
+    pub age_s: Option<f64>,
+    pub mean: [f64; 3],
+    pub velocity: [f64; 3],
 }
 
 fn status_name(s: u32) -> &'static str {
@@ -215,6 +231,19 @@ impl From<&msgs::ObstacleEstimate> for ObstacleRec {
                 })
                 .collect(),
             gap_m: None,
+            points: body::Point::ALL
+                .iter()
+                .zip(&m.points)
+                .filter(|(_, p)| p.marker_id != msgs::BodyPoint::NO_MARKER)
+                .map(|(pt, p)| PointRec {
+                    point: pt.name().into(),
+                    marker_id: p.marker_id,
+                    status: status_name(p.status).into(),
+                    age_s: p.age_s.is_finite().then_some(p.age_s),
+                    mean: p.mean,
+                    velocity: p.velocity,
+                })
+                .collect(),
         }
     }
 }
@@ -244,6 +273,17 @@ impl ObstacleRec {
             m.horizon_s[i] = p.horizon_s;
             m.pred_mean[i] = p.mean;
             m.pred_cov[i] = p.cov;
+        }
+        for r in &self.points {
+            let Some(pt) = body::Point::from_name(&r.point) else {
+                bail!("unknown body point {:?}", r.point);
+            };
+            let p = &mut m.points[pt as usize];
+            p.marker_id = r.marker_id;
+            p.status = status_code(&r.status)?;
+            p.age_s = r.age_s.unwrap_or(f64::INFINITY);
+            p.mean = r.mean;
+            p.velocity = r.velocity;
         }
         Ok(m)
     }
