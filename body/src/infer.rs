@@ -40,6 +40,9 @@ pub struct Operator {
     /// The elbow's range, degrees from hanging below the shoulder–wrist line towards the
     /// person's outside: both ends are modelled.
     pub elbow_swivel_deg: [f64; 2],
+    /// The inferred (unseen) left arm is taken as moving towards the robot (the station's
+    /// facing) at this speed (m/s): the rules' closing-speed margin for a limb no marker shows.
+    pub unseen_arm_speed_mps: f64,
 }
 
 impl Default for Operator {
@@ -51,6 +54,7 @@ impl Default for Operator {
             lean_reach_m: 0.40,
             margin_m: 0.02,
             elbow_swivel_deg: [0.0, 80.0],
+            unseen_arm_speed_mps: 1.0,
         }
     }
 }
@@ -75,6 +79,15 @@ impl Operator {
         }
         if !(self.margin_m.is_finite() && (0.0..=0.3).contains(&self.margin_m)) {
             return bad("margin_m", self.margin_m, "within [0, 0.3] m");
+        }
+        if !(self.unseen_arm_speed_mps.is_finite()
+            && (0.0..=2.0).contains(&self.unseen_arm_speed_mps))
+        {
+            return bad(
+                "unseen_arm_speed_mps",
+                self.unseen_arm_speed_mps,
+                "within [0, 2] m/s",
+            );
         }
         for (i, v) in self.elbow_swivel_deg.iter().enumerate() {
             if !(v.is_finite() && (-180.0..=180.0).contains(v)) {
@@ -267,10 +280,11 @@ impl Operator {
         if lw.is_none() && le.is_none() {
             if infer && let Some(s) = ls {
                 let (e, w) = st.hanging_left_arm(&s.p, &self.arm);
-                add(Part::LeftUpperArm, s.p, e, s.v, 0.0);
-                add(Part::LeftForearm, e, w, s.v, 0.0);
+                let v = s.v + st.forward() * self.unseen_arm_speed_mps;
+                add(Part::LeftUpperArm, s.p, e, v, 0.0);
+                add(Part::LeftForearm, e, w, v, 0.0);
                 let tip = w + (w - e).normalize() * self.arm.hand_m;
-                add(Part::LeftHand, w, tip, s.v, 0.0);
+                add(Part::LeftHand, w, tip, v, 0.0);
             }
         } else {
             let left_arm = [Part::LeftHand, Part::LeftForearm, Part::LeftUpperArm];
@@ -500,5 +514,38 @@ mod tests {
         }
         // The hand itself is not claimed: no hand capsule.
         assert!(!b.capsules().iter().any(|c| c.part == Part::RightHand));
+    }
+
+    #[test]
+    fn an_unseen_left_arm_is_taken_as_coming_towards_the_robot() {
+        let op = Operator::default();
+        assert_eq!(op.unseen_arm_speed_mps, 1.0);
+        let person = op
+            .station
+            .reach(&Anthropometry::P50, &Vector3::new(0.55, 0.1, 0.3), 30.0);
+        let left = |b: &Body| -> Vec<Vector3<f64>> {
+            b.capsules()
+                .iter()
+                .filter(|c| {
+                    matches!(
+                        c.part,
+                        Part::LeftHand | Part::LeftForearm | Part::LeftUpperArm
+                    )
+                })
+                .map(|c| c.velocity)
+                .collect()
+        };
+        // The hand's marker alone: the hanging left arm closes in at 1 m/s along the facing.
+        let wrist_only = seen_of(&person, 1 << Point::RightWrist as u32);
+        let vs = left(&op.assemble(&wrist_only, true, 0.0));
+        assert_eq!(vs.len(), 3);
+        for v in vs {
+            assert!((v - op.station.forward()).norm() < 1e-12, "{v}");
+        }
+        // The left arm tracked: its own (measured) velocities.
+        let all = seen_of(&person, (1 << POINTS) - 1);
+        for v in left(&op.assemble(&all, true, 0.0)) {
+            assert!(v.x >= 0.0 && v.y == 0.0 && v.z == 0.0, "{v}");
+        }
     }
 }
