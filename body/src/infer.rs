@@ -13,7 +13,11 @@
 //!
 //! Velocities: the hand and the forearms move with the hand, the upper arms at half its
 //! speed, the trunk and head are taken at rest (an operator working at a bench moves the arm,
-//! not the trunk; issue a station per operator position otherwise).
+//! not the trunk; issue a station per operator position otherwise), the unseen left arm as
+//! coming towards the robot at `unseen_arm_speed_mps`.
+//!
+//! With more markers ([`Operator::assemble`]) the capsules between tracked points are measured
+//! and only what no marker shows is placed this way.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};

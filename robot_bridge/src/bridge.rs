@@ -382,21 +382,9 @@ impl Bridge {
             self.counters.no_joint_map += 1;
         }
         self.joints = map;
-        // The hand and, where one is tracked and the joints are known, the arm placed once for
+        // The person and, where there is one and the joints are known, the arm placed once for
         // the monitor and the guard.
-        let hand = obstacle
-            .and_then(|o| o.hand)
-            .filter(|h| h.iter().all(|v| v.is_finite()));
-        // The person: the body's capsules (around a tracked hand, or from other tracked
-        // points while the hand's marker is lost), or the hand's sphere alone.
-        let body = obstacle
-            .map(|o| o.body)
-            .filter(|b| !b.is_empty() && b.capsules().iter().all(|c| c.is_finite()));
-        let person = match (body, hand) {
-            (Some(b), _) => Some(b),
-            (None, Some(h)) => Some(self.cfg.ssm.hand_body(&h)),
-            (None, None) => None,
-        };
+        let person = obstacle.and_then(|o| self.cfg.ssm.person(&o.body, o.hand.as_ref()));
         let arm = person
             .as_ref()
             .and(joints)

@@ -165,12 +165,15 @@ impl SsmConfig {
     }
 
     /// The person the monitor, the guard and the stop-only baseline see: `body` where it
-    /// holds capsules and every number is finite, the hand's sphere at `hand` otherwise.
-    pub fn person(&self, body: &Body, hand: &Vector3<f64>) -> Body {
+    /// holds capsules and every number is finite (around a tracked hand, or from other tracked
+    /// points while the hand's marker is lost), the hand's sphere at a finite `hand` otherwise,
+    /// nobody without either.
+    pub fn person(&self, body: &Body, hand: Option<&Vector3<f64>>) -> Option<Body> {
         if !body.is_empty() && body.capsules().iter().all(|c| c.is_finite()) {
-            *body
+            Some(*body)
         } else {
-            self.hand_body(hand)
+            hand.filter(|h| h.iter().all(|v| v.is_finite()))
+                .map(|h| self.hand_body(h))
         }
     }
 
@@ -352,6 +355,31 @@ mod tests {
         assert!(
             away.protective_separation < whole.protective_separation,
             "{away:?} {whole:?}"
+        );
+    }
+
+    #[test]
+    fn the_person_is_the_body_else_a_tracked_hand_else_nobody() {
+        let c = SsmConfig::default();
+        let hand = Vector3::new(0.5, 0.0, 0.3);
+        let torso = Body::sphere(body::Part::Torso, Vector3::new(0.9, 0.0, 0.3), 0.15);
+        assert_eq!(
+            c.person(&torso, None),
+            Some(torso),
+            "the body without its hand"
+        );
+        assert_eq!(c.person(&torso, Some(&hand)), Some(torso));
+        assert_eq!(
+            c.person(&Body::EMPTY, Some(&hand)),
+            Some(c.hand_body(&hand))
+        );
+        assert_eq!(c.person(&Body::EMPTY, None), None);
+        let mut bad = torso;
+        bad.capsules_mut()[0].radius = f64::NAN;
+        assert_eq!(c.person(&bad, Some(&hand)), Some(c.hand_body(&hand)));
+        assert_eq!(
+            c.person(&bad, Some(&Vector3::new(f64::NAN, 0.0, 0.0))),
+            None
         );
     }
 

@@ -288,10 +288,9 @@ impl<'a> Engine<'a> {
             let person = sc.person_at(t, hand_now);
             let now = virtual_ns(t);
             let hand = &self.hand;
-            let arm = arm_model.place(&panda::kinematics::Joints::from_row_slice(&q));
             while let Some(d) = self
                 .camera
-                .poll(t, |tc| sc.view_at(tc, hand.at(tc), Some(&arm)))
+                .poll(t, |tc| sc.view_at(tc, hand.at(tc), Some(&q)))
             {
                 // Refused input is counted by the tracker.
                 let _ = self.tracker.observe(d.marker_id, &d.obs, t);

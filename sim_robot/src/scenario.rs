@@ -295,12 +295,13 @@ impl Scenario {
 
     /// What the camera has in front of it at `t`: the cell's markers on the person (the hand's
     /// marker where `hand` is, the others on the person's body points; the hand's first) and,
-    /// as occluders, the person's capsules and the robot's (`arm`, when known).
+    /// as occluders, the person's capsules and the robot's (with the cell's tool) at joints `q`
+    /// when known.
     pub fn view_at(
         &self,
         t: f64,
         hand: Option<Vector3<f64>>,
-        arm: Option<&panda::arm::ArmPose>,
+        q: Option<&[f64; 7]>,
     ) -> crate::camera::View {
         let mut v = crate::camera::View::default();
         let person = self.person_at(t, hand);
@@ -319,8 +320,9 @@ impl Scenario {
         if let Some(s) = &person {
             v.add_body(&s.body(0.0));
         }
-        if let Some(a) = arm {
-            v.add_arm(a);
+        if let Some(q) = q {
+            let q = panda::kinematics::Joints::from_row_slice(q);
+            v.add_arm(&self.cell.robot.arm().place(&q));
         }
         v
     }

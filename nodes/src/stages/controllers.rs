@@ -12,7 +12,7 @@
 
 use anyhow::Result;
 use nalgebra::Vector3;
-use perception::ObstacleEstimate;
+use perception::{ObstacleEstimate, TrackStatus};
 use planner::{ObstaclePoint, Planner, RobotInput, Setpoint};
 use robot_bridge::SsmConfig;
 use serde::{Deserialize, Serialize};
@@ -148,13 +148,16 @@ pub fn step(
         Controller::None => Output::from(planner.step_capped(&[], robot, dt, bridge_cap)?),
         Controller::SsmStop => {
             // The monitor's rule on the whole arm at the measured joints (the flange without).
-            let cap = hand.map_or(1.0, |h| {
-                let ssm = SsmConfig {
-                    enabled: true,
-                    ..SsmConfig::default()
-                };
-                // The person's body where perception infers it, the hand's sphere otherwise.
-                let person = ssm.person(&h.body, &h.mean);
+            let ssm = SsmConfig {
+                enabled: true,
+                ..SsmConfig::default()
+            };
+            // The monitor's person: the body, or the hand's sphere while it is tracked.
+            let person = hand.and_then(|h| {
+                let tracked = matches!(h.status, TrackStatus::Valid | TrackStatus::Coasting);
+                ssm.person(&h.body, tracked.then_some(&h.mean))
+            });
+            let cap = person.map_or(1.0, |person| {
                 ssm.evaluate_body_robot(
                     &person,
                     planner.arm_model(),

@@ -126,18 +126,15 @@ fn points(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
 }
 
 /// The person's capsules, now (the avoidance rules' input; eq. 5 and 8 keep the hand), aged
-/// and uncertain as the hand (the newest of the tracked points when the hand is lost).
+/// and uncertain as the oldest point they are built from (the hand's marker alone: the hand).
 fn push_body(est: &ObstacleEstimate, now: f64, out: &mut Vec<ObstaclePoint>) {
-    let (age, cov) = if matches!(est.status, TrackStatus::Lost | TrackStatus::NoTrack) {
-        est.points
-            .iter()
-            .filter(|p| p.tracked())
-            .map(|p| (p.age_s, p.cov))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .unwrap_or((est.age_s, est.cov))
-    } else {
-        (est.age_s, est.cov)
-    };
+    let (age, cov) = est
+        .points
+        .iter()
+        .filter(|p| p.tracked())
+        .map(|p| (p.age_s, p.cov))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap_or((est.age_s, est.cov));
     let age_s = age + (now - est.time).max(0.0);
     for c in est.body.capsules() {
         out.push(ObstaclePoint {
@@ -284,6 +281,34 @@ mod tests {
                     .all(|p| (p.age_s - 0.01).abs() < 1e-12)
             );
         }
+        // The hand tracked afresh, the elbow coasting on old frames: the capsules are as old
+        // as the elbow, never as fresh as the hand.
+        e.status = TrackStatus::Valid;
+        e.age_s = 0.02;
+        let w = body::Point::RightWrist as usize;
+        e.points[w].status = TrackStatus::Valid;
+        e.points[w].age_s = 0.02;
+        e.points[k].status = TrackStatus::Coasting;
+        e.points[k].age_s = 0.3;
+        e.time = 2.2;
+        stage.estimate(&e, 2.2);
+        stage.step(2.2, None, 0.005).unwrap();
+        let caps: Vec<_> = stage
+            .obstacles
+            .iter()
+            .filter(|p| p.capsule.is_some())
+            .collect();
+        assert_eq!(caps.len(), e.body.len());
+        assert!(caps.iter().all(|p| (p.age_s - 0.3).abs() < 1e-12));
+        assert!(
+            stage
+                .obstacles
+                .iter()
+                .any(|p| p.capsule.is_none() && p.age_s == 0.02)
+        );
+        e.points[w] = perception::PointTrack::NONE;
+        e.status = TrackStatus::Lost;
+        e.age_s = 3.0;
         // Nothing tracked at all: nothing avoided once the hold is over.
         e.body = body::Body::EMPTY;
         for t in [2.5, 4.0] {

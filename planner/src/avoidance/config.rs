@@ -285,6 +285,12 @@ impl AvoidanceConfig {
                 return Err(bad(f, format!("must be a finite number >= 0, got {v}")));
             }
         }
+        if self.restart_s > 10.0 {
+            return Err(bad(
+                "restart_s",
+                format!("must be at most 10 s, got {}", self.restart_s),
+            ));
+        }
         if self.horizon_s > MAX_HORIZON_S {
             return Err(bad(
                 "horizon_s",

@@ -136,7 +136,6 @@ pub fn run(common: &SimArgs) -> Result<()> {
     let rendered = sc.sim_camera.source == CameraSource::Rendered;
     // The marker camera runs in the loop; the rendered one in its own thread.
     let mut camera = SimCamera::new(sc.sim_camera, seed);
-    let arm_model = sc.cell.robot.arm();
     let clock = Arc::new(sim_frames::Clock::default());
     let frames = if rendered {
         Some(sim_frames::spawn(
@@ -237,9 +236,8 @@ pub fn run(common: &SimArgs) -> Result<()> {
         let Some(start) = t0 else { return Ok(true) };
         let t = ns_to_s(now.saturating_sub(start));
         // The marker camera runs here; the rendered one publishes frames from its thread.
-        let arm = arm_model.place(&panda::kinematics::Joints::from_row_slice(&meas.q));
         while !rendered
-            && let Some(d) = camera.poll(t, |tc| sc.view_at(tc, hand.at(tc), Some(&arm)))
+            && let Some(d) = camera.poll(t, |tc| sc.view_at(tc, hand.at(tc), Some(&meas.q)))
         {
             let capture = start + msgs::clock::s_to_ns(d.obs.capture_time);
             markers.send(marker_msg(
