@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod arm;
+pub mod dynamics;
 pub mod errors;
 pub mod kinematics;
 pub mod pose;

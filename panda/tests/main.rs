@@ -2,4 +2,5 @@
 
 mod arm_reference;
 mod common;
+mod dynamics_reference;
 mod franka_reference;
