@@ -131,6 +131,7 @@ fn json_output_has_exactly_the_documented_keys() {
         "task_time_s",
         "nominal_task_time_s",
         "limit_violations",
+        "shield",
         "engagement_distance_m",
         "safety_distance_m",
         "flange",

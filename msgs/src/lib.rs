@@ -360,6 +360,8 @@ pub mod bridge_mode {
     pub const STALE_OBSTACLE: u32 = 2;
     /// Inside the protective separation: controlled stop.
     pub const PROTECTIVE_STOP: u32 = 3;
+    /// The safety shield refused the command: on its last verified braking trajectory.
+    pub const SHIELD_BRAKE: u32 = 4;
 }
 
 /// The measured robot state: from a robot to the bridge (feedback) and from the bridge to

@@ -137,7 +137,7 @@ pub fn state_msg(
         cycle: c.measured.cycle,
         robot_errors: stage.limit_violations() + stage.robot_errors(),
         overruns,
-        speed_scale: c.out.ssm.map_or(1.0, |v| v.speed_scale),
+        speed_scale: c.out.speed_scale(),
         mode: wire::mode_code(c.out.mode),
         error: 0,
     }
@@ -156,15 +156,32 @@ pub fn setpoint_in(sp: &msgs::Setpoint) -> SetpointIn {
 /// person's capsules (built from tracked points only) whenever there are any.
 pub fn obstacle_in(e: &msgs::ObstacleEstimate) -> ObstacleIn {
     let tracked = e.tracks_hand();
+    let person = e.tracks_person();
     ObstacleIn {
         stamp: e.time_s,
         hand: tracked.then(|| Vector3::from(e.mean)),
-        body: if e.tracks_person() {
+        body: if person {
             crate::wire::body_from_msg(e)
         } else {
             body::Body::EMPTY
         },
+        age_s: person_age(e),
     }
+}
+
+/// The age of the oldest measurement the estimate's person rests on: its tracked (valid or
+/// coasting) points', and the hand's (s; 0 when nothing is tracked).
+pub fn person_age(e: &msgs::ObstacleEstimate) -> f64 {
+    use msgs::track_status::{COASTING, VALID};
+    let tracked = |s: u32| s == VALID || s == COASTING;
+    let hand = tracked(e.status).then_some(e.age_s);
+    e.points
+        .iter()
+        .filter(|p| tracked(p.status))
+        .map(|p| p.age_s)
+        .chain(hand)
+        .filter(|a| a.is_finite())
+        .fold(0.0, f64::max)
 }
 
 /// The bridge's settings in a cell: the process's, with the cell's tool (for the whole-arm
@@ -174,6 +191,10 @@ pub fn bridge_config(bridge: &BridgeConfig, cell: &CellConfig) -> BridgeConfig {
     BridgeConfig {
         tool: cell.robot.tool(),
         workspace: cell.workspace,
+        shield: robot_bridge::ShieldConfig {
+            camera: Some(cell.perception.extrinsics.translation_m),
+            ..bridge.shield
+        },
         ..*bridge
     }
 }

@@ -167,6 +167,7 @@ pub fn mode_code(m: Mode) -> u32 {
         Mode::StaleSetpoint => bridge_mode::STALE_SETPOINT,
         Mode::StaleObstacle => bridge_mode::STALE_OBSTACLE,
         Mode::ProtectiveStop => bridge_mode::PROTECTIVE_STOP,
+        Mode::ShieldBrake => bridge_mode::SHIELD_BRAKE,
     }
 }
 
@@ -177,6 +178,7 @@ pub fn mode_from_code(code: u32) -> Mode {
         bridge_mode::TRACKING => Mode::Tracking,
         bridge_mode::STALE_SETPOINT => Mode::StaleSetpoint,
         bridge_mode::STALE_OBSTACLE => Mode::StaleObstacle,
+        bridge_mode::SHIELD_BRAKE => Mode::ShieldBrake,
         _ => Mode::ProtectiveStop,
     }
 }
@@ -245,6 +247,7 @@ mod tests {
             Mode::StaleSetpoint,
             Mode::StaleObstacle,
             Mode::ProtectiveStop,
+            Mode::ShieldBrake,
         ] {
             assert_eq!(mode_from_code(mode_code(m)), m);
         }

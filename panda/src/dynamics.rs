@@ -57,37 +57,86 @@ pub const LINKS: [RigidBody; DOF] = [
     RigidBody {
         mass: 4.970684,
         com: [3.875e-03, 2.081e-03, 0.0],
-        inertia: [7.0337e-01, -1.3900e-04, 6.7720e-03, 7.0661e-01, 1.9169e-02, 9.1170e-03],
+        inertia: [
+            7.0337e-01,
+            -1.3900e-04,
+            6.7720e-03,
+            7.0661e-01,
+            1.9169e-02,
+            9.1170e-03,
+        ],
     },
     RigidBody {
         mass: 0.646926,
         com: [-3.141e-03, -2.872e-02, 3.495e-03],
-        inertia: [7.9620e-03, -3.9250e-03, 1.0254e-02, 2.8110e-02, 7.0400e-04, 2.5995e-02],
+        inertia: [
+            7.9620e-03,
+            -3.9250e-03,
+            1.0254e-02,
+            2.8110e-02,
+            7.0400e-04,
+            2.5995e-02,
+        ],
     },
     RigidBody {
         mass: 3.228604,
         com: [2.7518e-02, 3.9252e-02, -6.6502e-02],
-        inertia: [3.7242e-02, -4.7610e-03, -1.1396e-02, 3.6155e-02, -1.2805e-02, 1.0830e-02],
+        inertia: [
+            3.7242e-02,
+            -4.7610e-03,
+            -1.1396e-02,
+            3.6155e-02,
+            -1.2805e-02,
+            1.0830e-02,
+        ],
     },
     RigidBody {
         mass: 3.587895,
         com: [-5.317e-02, 1.04419e-01, 2.7454e-02],
-        inertia: [2.5853e-02, 7.7960e-03, -1.3320e-03, 1.9552e-02, 8.6410e-03, 2.8323e-02],
+        inertia: [
+            2.5853e-02,
+            7.7960e-03,
+            -1.3320e-03,
+            1.9552e-02,
+            8.6410e-03,
+            2.8323e-02,
+        ],
     },
     RigidBody {
         mass: 1.225946,
         com: [-1.1953e-02, 4.1065e-02, -3.8437e-02],
-        inertia: [3.5549e-02, -2.1170e-03, -4.0370e-03, 2.9474e-02, 2.2900e-04, 8.6270e-03],
+        inertia: [
+            3.5549e-02,
+            -2.1170e-03,
+            -4.0370e-03,
+            2.9474e-02,
+            2.2900e-04,
+            8.6270e-03,
+        ],
     },
     RigidBody {
         mass: 1.666555,
         com: [6.0149e-02, -1.4117e-02, -1.0517e-02],
-        inertia: [1.9640e-03, 1.0900e-04, -1.1580e-03, 4.3540e-03, 3.4100e-04, 5.4330e-03],
+        inertia: [
+            1.9640e-03,
+            1.0900e-04,
+            -1.1580e-03,
+            4.3540e-03,
+            3.4100e-04,
+            5.4330e-03,
+        ],
     },
     RigidBody {
         mass: 7.35522e-01,
         com: [1.0517e-02, -4.252e-03, 6.1597e-02],
-        inertia: [1.2516e-02, -4.2800e-04, -1.1960e-03, 1.0027e-02, -7.4100e-04, 4.8150e-03],
+        inertia: [
+            1.2516e-02,
+            -4.2800e-04,
+            -1.1960e-03,
+            1.0027e-02,
+            -7.4100e-04,
+            4.8150e-03,
+        ],
     },
 ];
 
@@ -192,22 +241,38 @@ impl Dynamics {
         moved: usize,
         x: &Vector3<f64>,
     ) -> Option<Matrix3<f64>> {
-        let frames = joint_frames(q);
-        let mut jx = SMatrix::<f64, 3, DOF>::zeros();
-        for (j, f) in frames[..moved.min(DOF)].iter().enumerate() {
-            let z = f.rotation * Vector3::z();
-            jx.set_column(j, &z.cross(&(x - f.translation.vector)));
-        }
         let chol = m.cholesky()?;
-        let minv_jt = chol.solve(&jx.transpose());
-        Some(jx * minv_jt)
+        Some(inverse_inertia(&joint_frames(q), &chol, moved, x))
     }
+}
+
+/// [`Dynamics::inverse_inertia_at`] with the joint frames and `M`'s Cholesky factor already at
+/// hand (several points of one configuration).
+pub fn inverse_inertia(
+    frames: &[nalgebra::Isometry3<f64>; DOF + 1],
+    chol: &nalgebra::Cholesky<f64, nalgebra::Const<DOF>>,
+    moved: usize,
+    x: &Vector3<f64>,
+) -> Matrix3<f64> {
+    let mut jx = SMatrix::<f64, 3, DOF>::zeros();
+    for (j, f) in frames[..moved.min(DOF)].iter().enumerate() {
+        let z = f.rotation * Vector3::z();
+        jx.set_column(j, &z.cross(&(x - f.translation.vector)));
+    }
+    jx * chol.solve(&jx.transpose())
 }
 
 /// The largest kinetic energy a point with the inverse inertia `inv` (`Λ⁻¹`) moving at `v` can
 /// put into a contact of any normal: `½ vᵀ Λ v` (J). Where `Λ⁻¹` is singular in the direction of
 /// `v` (the point cannot move that way) the pseudo-inverse's value, computed on the eigenbasis.
 pub fn contact_energy(inv: &Matrix3<f64>, v: &Vector3<f64>) -> f64 {
+    // Well conditioned (the usual case): solve directly.
+    if let Some(c) = inv.cholesky() {
+        let d = c.l().diagonal();
+        if d.min() > 1e-4 * d.max() {
+            return 0.5 * v.dot(&c.solve(v));
+        }
+    }
     let e = inv.symmetric_eigen();
     let mut energy = 0.0;
     for k in 0..3 {

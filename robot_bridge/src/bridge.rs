@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::joints::JointMap;
 use crate::limits::{Bounds, Limits, Motion, SecondOrderFilter, Target};
 use crate::ruckig_filter::RuckigFilter;
+use crate::shield::{PersonIn, Shield, ShieldConfig};
 use crate::ssm::{Contacts, SsmConfig, SsmVerdict};
 
 /// Which setpoint filter the bridge runs.
@@ -46,6 +47,8 @@ pub struct BridgeConfig {
     pub obstacle_timeout_s: f64,
     /// Speed and separation monitoring.
     pub ssm: SsmConfig,
+    /// The verified braking check under everything else (`crate::shield`).
+    pub shield: ShieldConfig,
     /// With a hand tracked nearer than this to the command, the command never moves towards
     /// it (m; 0 switches the rule off): the last, 1 kHz line of ISO/TS 15066's rule that the
     /// robot must not close in on a person.
@@ -72,6 +75,7 @@ impl Default for BridgeConfig {
             setpoint_timeout_s: 0.05,
             obstacle_timeout_s: 0.5,
             ssm: SsmConfig::default(),
+            shield: ShieldConfig::default(),
             guard_m: 0.13,
             tool: panda::arm::Tool::default(),
             workspace: panda::Workspace::default(),
@@ -114,6 +118,7 @@ impl BridgeConfig {
             }
         }
         self.workspace.validate()?;
+        self.shield.validate(&self.limits)?;
         self.ssm.validate()
     }
 }
@@ -139,6 +144,9 @@ pub struct ObstacleIn {
     /// The person's capsules around it (`docs/design.md` §11); empty: the hand's sphere
     /// (`ssm.hand_radius_m`) alone.
     pub body: body::Body,
+    /// How long before `stamp` the oldest measurement the person's capsules rest on was taken
+    /// (s; the shield's reach grows from it).
+    pub age_s: f64,
 }
 
 /// Why the bridge is not tracking.
@@ -152,6 +160,8 @@ pub enum Mode {
     StaleObstacle,
     /// Inside the protective separation: controlled stop.
     ProtectiveStop,
+    /// The shield refused the command: following the last verified braking trajectory.
+    ShieldBrake,
 }
 
 /// What the bridge counted.
@@ -187,6 +197,22 @@ pub struct BridgeOutput {
     pub mode: Mode,
     /// The monitor's verdict, when enabled and a hand is tracked.
     pub ssm: Option<SsmVerdict>,
+    /// The shield's factor on the speed: 1, [`SHIELD_SLOW`] when only a slower command was
+    /// verified, 0 on its brake.
+    pub shield_scale: f64,
+}
+
+/// When the shield refuses the filter's command, the bridge offers it the command at this
+/// fraction of the speed limit before it brakes: near a person the robot slows on a verified
+/// trajectory rather than stopping and starting.
+pub const SHIELD_SLOW: f64 = 0.25;
+
+impl BridgeOutput {
+    /// The factor on the planner's speed the bridge's safety layers ask for: the monitor's
+    /// times the shield's.
+    pub fn speed_scale(&self) -> f64 {
+        self.ssm.map_or(1.0, |v| v.speed_scale) * self.shield_scale
+    }
 }
 
 /// The bridge.
@@ -200,6 +226,7 @@ pub struct Bridge {
     motion: Motion,
     setpoint: Option<SetpointIn>,
     counters: BridgeCounters,
+    shield: Box<Shield>,
     out: BridgeOutput,
 }
 
@@ -221,11 +248,22 @@ impl Bridge {
             motion,
             setpoint: None,
             counters: BridgeCounters::default(),
+            shield: Box::new(Shield::new(
+                cfg.shield,
+                ArmModel::with(cfg.tool),
+                if cfg.tool.length_m > 0.0 {
+                    panda::dynamics::Payload::FRANKA_HAND
+                } else {
+                    panda::dynamics::Payload::NONE
+                },
+                measured.translation.vector,
+            )),
             out: BridgeOutput {
                 o_t_ee: to_matrix(measured),
                 motion,
                 mode: Mode::StaleSetpoint,
                 ssm: None,
+                shield_scale: 1.0,
             },
             cfg,
         })
@@ -239,6 +277,11 @@ impl Bridge {
     /// Counters.
     pub fn counters(&self) -> &BridgeCounters {
         &self.counters
+    }
+
+    /// The shield (its counters; it acts only when `shield.enabled`).
+    pub fn shield(&self) -> &Shield {
+        &self.shield
     }
 
     /// Cycles in which Ruckig refused its input and the second-order filter stepped instead.
@@ -398,7 +441,7 @@ impl Bridge {
             (a, c)
         });
         let ssm = self.monitor(person.as_ref(), arm.as_ref());
-        let mode = if stale_sp {
+        let mut mode = if stale_sp {
             Mode::StaleSetpoint
         } else if stale_obs {
             Mode::StaleObstacle
@@ -425,19 +468,61 @@ impl Bridge {
         if no_approach.is_some() {
             self.counters.guarded += 1;
         }
+        let bounds = Bounds {
+            joints: self.joints.as_ref(),
+            workspace: Some(&self.cfg.workspace),
+            no_approach: no_approach.as_ref(),
+        };
         let next = match self.ruckig.as_mut() {
             Some(r) => r.step(&self.motion, target, scale, self.joints.as_ref(), dt),
-            None => self.filter.step_within(
-                &self.motion,
-                target,
-                scale,
-                &Bounds {
-                    joints: self.joints.as_ref(),
-                    workspace: Some(&self.cfg.workspace),
-                    no_approach: no_approach.as_ref(),
-                },
-                dt,
-            ),
+            None => self
+                .filter
+                .step_within(&self.motion, target, scale, &bounds, dt),
+        };
+        // The shield under everything: the command only if its brake is verified; else the
+        // same command slowed; else the verified brake.
+        let mut shield_scale = 1.0;
+        let next = if self.cfg.shield.enabled {
+            let empty = body::Body::EMPTY;
+            let seen = obstacle.map(|o| PersonIn {
+                body: person.as_ref().unwrap_or(&empty),
+                stamp: o.stamp,
+                age_s: o.age_s,
+                fresh: !stale_obs,
+            });
+            self.shield.observe(seen.as_ref());
+            let q = joints.filter(|q| q.iter().all(|v| v.is_finite()));
+            let map = self.joints.as_ref();
+            if self.shield.accepts(now, &self.motion, &next, q, map) {
+                next
+            } else {
+                let slow = (self.ruckig.is_none() && matches!(target, Target::Track(..)))
+                    .then(|| {
+                        self.filter.step_within(
+                            &self.motion,
+                            target,
+                            scale * SHIELD_SLOW,
+                            &bounds,
+                            dt,
+                        )
+                    })
+                    .filter(|s| self.shield.accepts(now, &self.motion, s, q, map));
+                match slow {
+                    Some(s) => {
+                        shield_scale = SHIELD_SLOW;
+                        s
+                    }
+                    None => {
+                        shield_scale = 0.0;
+                        if mode == Mode::Tracking {
+                            mode = Mode::ShieldBrake;
+                        }
+                        self.shield.brake(dt)
+                    }
+                }
+            }
+        } else {
+            next
         };
         if next
             .p
@@ -460,6 +545,7 @@ impl Bridge {
             motion: self.motion,
             mode,
             ssm,
+            shield_scale,
         };
         &self.out
     }

@@ -12,12 +12,15 @@ pub mod franka;
 pub mod joints;
 pub mod limits;
 pub mod ruckig_filter;
+pub mod shield;
 pub mod ssm;
 
 pub use backend::{Backend, BackendError, Measured};
 pub use bridge::{
-    Bridge, BridgeConfig, BridgeCounters, BridgeOutput, FilterKind, Mode, ObstacleIn, SetpointIn,
+    Bridge, BridgeConfig, BridgeCounters, BridgeOutput, FilterKind, Mode, ObstacleIn, SHIELD_SLOW,
+    SetpointIn,
 };
 pub use joints::JointMap;
 pub use limits::{Bounds, Limits, Motion, SecondOrderFilter, Target};
+pub use shield::{Shield, ShieldConfig, ShieldCounters, ShieldMode};
 pub use ssm::{SsmConfig, SsmVerdict};

@@ -43,6 +43,8 @@ pub struct SimOptions {
     pub seed: Option<u64>,
     /// Switch the ISO/TS 15066 monitor in the bridge on.
     pub ssm: bool,
+    /// Switch the bridge's safety shield on, in this mode.
+    pub shield: Option<robot_bridge::ShieldMode>,
     /// Planner period (s).
     pub planner_period_s: f64,
     /// A lost track keeps the planner cautious (its last estimate is used) for this long (s).
@@ -58,6 +60,7 @@ impl Default for SimOptions {
             xi: None,
             seed: None,
             ssm: false,
+            shield: None,
             planner_period_s: 0.005,
             lost_hold_s: 1.0,
             trace_every: 10,
@@ -142,13 +145,22 @@ pub fn virtual_ns(t: f64) -> u64 {
     1_000_000_000 + (t * 1e9).round() as u64
 }
 
-/// The bridge's settings of a run: the defaults with the monitor switched as asked, in the
-/// cell (its tool and workspace box, `nodes::robot_bridge::bridge_config`).
-pub fn bridge_config(cell: &CellConfig, ssm: bool) -> BridgeConfig {
+/// The bridge's settings of a run: the defaults with the monitor and the shield switched as
+/// asked, in the cell (its tool and workspace box, `nodes::robot_bridge::bridge_config`).
+pub fn bridge_config(
+    cell: &CellConfig,
+    ssm: bool,
+    shield: Option<robot_bridge::ShieldMode>,
+) -> BridgeConfig {
     let base = BridgeConfig {
         ssm: SsmConfig {
             enabled: ssm,
             ..SsmConfig::default()
+        },
+        shield: robot_bridge::ShieldConfig {
+            enabled: shield.is_some(),
+            mode: shield.unwrap_or_default(),
+            ..robot_bridge::ShieldConfig::default()
         },
         ..BridgeConfig::default()
     };
@@ -237,7 +249,7 @@ impl<'a> Engine<'a> {
         // ready pose), the joints found by inverse kinematics from the ready pose.
         let mut robot = SimBackend::new(PandaConfig::at_task_start(&sc.cell.task)?);
         let start = robot.read()?;
-        let bridge = BridgeStage::new(bridge_config(&sc.cell, opts.ssm), start)
+        let bridge = BridgeStage::new(bridge_config(&sc.cell, opts.ssm, opts.shield), start)
             .map_err(anyhow::Error::msg)?;
         let rules = StageRules {
             lost_hold_s: opts.lost_hold_s,
@@ -281,6 +293,7 @@ impl<'a> Engine<'a> {
         };
         let hand_window = self.hand.window();
         let mut ticks = 0;
+        let mut outside_s = 0.0;
         for k in 0..max_ticks {
             ticks = k + 1;
             let t = k as f64 * dt;
@@ -380,6 +393,17 @@ impl<'a> Engine<'a> {
                     now,
                 );
             }
+            // The shield's assumption that the estimate holds the person: every 10 ms, whether a
+            // true capsule lies outside every estimated capsule of its part grown to its reach.
+            if opts.shield.is_some()
+                && k % 10 == 0
+                && let (Some(p), Some(o)) = (person.as_ref(), obstacle.as_ref())
+            {
+                let cfg = &self.bridge.bridge().config().shield;
+                if crate::metrics::outside_estimate(&p.body(0.0), o, t, cfg) {
+                    outside_s += 0.01;
+                }
+            }
             metrics.tick(
                 t,
                 &ee,
@@ -437,7 +461,17 @@ impl<'a> Engine<'a> {
         let simulated_s = ticks as f64 * dt;
         let hand_left = hand_window.map_or(0.0, |w| w.1);
         let done_at = finish.done_at();
-        let metrics = metrics.finish(done_at, simulated_s);
+        let mut metrics = metrics.finish(done_at, simulated_s);
+        if opts.shield.is_some() {
+            let b = self.bridge.bridge();
+            let mut f = crate::metrics::ShieldFigures::of(
+                b.shield().counters(),
+                b.config().shield.mode,
+                simulated_s,
+            );
+            f.outside_estimate_s = Some(outside_s);
+            metrics.shield = Some(f);
+        }
         let passed = passed(sc, hand_left, &metrics, done_at);
         Ok(SimRun {
             metrics,

@@ -95,6 +95,14 @@ pub struct ContactDetail {
     pub max_closing_speed_mps: Option<f64>,
     /// The first time the robot moved into the person (`null` if never).
     pub first_robot_caused: Option<CausedAt>,
+    /// The largest kinetic energy the robot brought into a contact (J; `½ v² / (nᵀ Λ⁻¹ n)` at
+    /// the contact point along its normal, the robot's inertia from `panda::dynamics`; `null`
+    /// without a robot-caused contact).
+    pub max_energy_j: Option<f64>,
+    /// Encounters with a contact above the part's ISO/TS 15066-derived energy limit (hand
+    /// 0.49 J, forearm 1.3 J, upper arm 1.5 J, torso 1.6 J, head 0.11 J): what power and force
+    /// limiting must keep at 0.
+    pub over_energy_limit: u32,
 }
 
 /// When and where the robot first moved into the person.
@@ -155,6 +163,8 @@ pub struct RunMetrics {
     pub hand: SafetyFigures,
     /// The paper's figures: hand to flange.
     pub flange: SafetyFigures,
+    /// What the bridge's safety shield did (`null` when it is off).
+    pub shield: Option<ShieldFigures>,
     /// Safe encounters, whole body (for aggregation).
     #[serde(skip)]
     pub safe_encounters: u32,
@@ -164,6 +174,119 @@ pub struct RunMetrics {
     /// The compute times (for aggregation; bounded memory however long the run).
     #[serde(skip)]
     pub compute: ComputeStats,
+}
+
+/// What the safety shield did in a run, and how often its guarantee's assumptions failed
+/// (`robot_bridge::shield`). From a recording (`hrc up`) only what the bridge's states show:
+/// the mode is `null` and so is every counter the states do not carry.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShieldFigures {
+    /// `ssm` or `pfl`.
+    pub mode: Option<&'static str>,
+    /// Entries into braking on the verified trajectory.
+    pub interventions: u64,
+    /// Interventions per minute of the run.
+    pub interventions_per_min: f64,
+    /// Time spent on the verified brake (s).
+    pub braking_s: f64,
+    /// Cycles that could not be verified (no joints, singular arm).
+    pub unverifiable: Option<u64>,
+    /// Assumption: estimates with a capsule faster than its part's bound.
+    pub over_speed: Option<u64>,
+    /// Assumption: cycles on a stale estimate stream (the reach grew from the last one).
+    pub stale_cycles: Option<u64>,
+    /// Assumption: people dropped after being lost for `forget_after_s`.
+    pub forgotten: Option<u64>,
+    /// Assumption: time a part of the true person lay outside the estimate's reach (its
+    /// part's capsules grown by the measurement error and the part's speed over the estimate's
+    /// age; sampled every 10 ms) — an unseen limb not where the body model put it (s).
+    pub outside_estimate_s: Option<f64>,
+    /// Commands refused, by the body part whose reach they met.
+    pub refused_by_part: BTreeMap<&'static str, u64>,
+}
+
+impl ShieldFigures {
+    /// From the bridge's counters over a run of `duration_s`.
+    pub fn of(
+        c: &robot_bridge::ShieldCounters,
+        mode: robot_bridge::ShieldMode,
+        duration_s: f64,
+    ) -> Self {
+        Self {
+            mode: Some(match mode {
+                robot_bridge::ShieldMode::Ssm => "ssm",
+                robot_bridge::ShieldMode::Pfl => "pfl",
+            }),
+            interventions: c.interventions,
+            interventions_per_min: c.interventions as f64 / (duration_s / 60.0).max(1e-9),
+            braking_s: c.braking_cycles as f64 * 1e-3,
+            unverifiable: Some(c.unverifiable),
+            over_speed: Some(c.over_speed),
+            stale_cycles: Some(c.stale),
+            forgotten: Some(c.forgotten),
+            outside_estimate_s: Some(0.0),
+            refused_by_part: body::PARTS
+                .iter()
+                .map(|p| (p.name(), c.refused_by_part[p.code() as usize]))
+                .filter(|(_, n)| *n > 0)
+                .collect(),
+        }
+    }
+
+    /// From the bridge's modes, one per 1 ms cycle (`msgs::bridge_mode`), over `duration_s`:
+    /// `None` if the shield never braked.
+    pub fn from_modes(modes: impl Iterator<Item = u32>, duration_s: f64) -> Option<Self> {
+        let (mut n, mut cycles, mut prev) = (0u64, 0u64, false);
+        for m in modes {
+            let braking = m == msgs::bridge_mode::SHIELD_BRAKE;
+            cycles += braking as u64;
+            n += (braking && !prev) as u64;
+            prev = braking;
+        }
+        (cycles > 0).then(|| Self {
+            mode: None,
+            interventions: n,
+            interventions_per_min: n as f64 / (duration_s / 60.0).max(1e-9),
+            braking_s: cycles as f64 * 1e-3,
+            unverifiable: None,
+            over_speed: None,
+            stale_cycles: None,
+            forgotten: None,
+            outside_estimate_s: None,
+            refused_by_part: BTreeMap::new(),
+        })
+    }
+}
+
+/// Whether a capsule of the true `person` at `t` lies outside every capsule of its part in the
+/// bridge's estimate `est`, each grown by the shield's measurement error and the part's speed
+/// bound over the time since the estimate's measurement (`cfg`).
+pub fn outside_estimate(
+    person: &Body,
+    est: &robot_bridge::ObstacleIn,
+    t: f64,
+    cfg: &robot_bridge::ShieldConfig,
+) -> bool {
+    let since = (t - est.stamp).max(0.0) + est.age_s.max(0.0);
+    let hand = est
+        .hand
+        .map(|h| body::Capsule::new(body::Part::RightHand, h, h, HAND_RADIUS_M));
+    person.capsules().iter().any(|c| {
+        let grow = cfg.measurement_error_m + cfg.speed_mps.of(c.part) * since;
+        let inside = |e: &body::Capsule| {
+            [c.a, c.b].iter().all(|p| {
+                let (_, x) = body::geometry::closest_on_segment(p, &e.a, &e.b);
+                (p - x).norm() + c.radius <= e.radius + grow + 1e-9
+            })
+        };
+        !(est
+            .body
+            .capsules()
+            .iter()
+            .filter(|e| e.part == c.part)
+            .any(inside)
+            || (c.part == body::Part::RightHand && hand.as_ref().is_some_and(inside)))
+    })
 }
 
 impl RunMetrics {
@@ -374,6 +497,9 @@ pub struct MetricsBuilder {
     body_now: Option<(f64, body::Part, usize)>,
     contact: ContactDetail,
     model: ArmModel,
+    dynamics: panda::dynamics::Dynamics,
+    /// The open body encounter had a contact above its part's energy limit.
+    energy_over: bool,
     prev_ee: Option<(f64, Vector3<f64>)>,
     prev_arm: Option<(f64, ArmPose)>,
     dev_sum: f64,
@@ -406,6 +532,11 @@ impl MetricsBuilder {
             body_now: None,
             contact: ContactDetail::default(),
             model: ArmModel::default(),
+            dynamics: panda::dynamics::Dynamics {
+                payload: panda::dynamics::Payload::NONE,
+                ..Default::default()
+            },
+            energy_over: false,
             prev_ee: None,
             prev_arm: None,
             dev_sum: 0.0,
@@ -424,6 +555,11 @@ impl MetricsBuilder {
     /// The arm model of the whole-arm figures (the cell's tool; no tool by default).
     pub fn with_arm(mut self, model: ArmModel) -> Self {
         self.model = model;
+        self.dynamics.payload = if model.tool_length_m > 0.0 {
+            panda::dynamics::Payload::FRANKA_HAND
+        } else {
+            panda::dynamics::Payload::NONE
+        };
         self
     }
 
@@ -544,6 +680,12 @@ impl MetricsBuilder {
                     .min_by(|x, y| x.0.total_cmp(&y.0))
                     .expect("a body has a capsule");
                 let v = speed(k.link, k.s, &k.normal);
+                if gap <= 0.0
+                    && let (Some(speed), Some(q)) = (v, q)
+                    && speed > ROBOT_CAUSED_MPS
+                {
+                    self.contact_energy(q, &k, part, speed);
+                }
                 self.body_observe(gap, part, k.link, v);
             }
             // Without joints the flange stands for the arm (its capsule and the hand's sphere).
@@ -565,6 +707,40 @@ impl MetricsBuilder {
                     .map(|v| v.dot(&n.normalize()));
                 self.body_observe(gap, part, panda::arm::FLANGE_CAPSULE, v);
             }
+        }
+    }
+
+    /// The energy of a robot-caused contact of `part` at `k` (the robot's point moving towards
+    /// it at `speed`), against the part's limit.
+    fn contact_energy(
+        &mut self,
+        q: &[f64; 7],
+        k: &panda::arm::ArmPoint,
+        part: body::Part,
+        speed: f64,
+    ) {
+        let qj = Joints::from_row_slice(q);
+        let m = self.dynamics.mass_matrix(&qj);
+        let moved = self.model.capsules[k.link].body;
+        let Some(inv) = self
+            .dynamics
+            .inverse_inertia_at(&qj, &m, moved, &k.surface_point)
+        else {
+            return;
+        };
+        let mobility = k.normal.dot(&(inv * k.normal));
+        let e = if mobility > 1e-9 {
+            0.5 * speed * speed / mobility
+        } else {
+            0.0
+        };
+        let d = self.contact.max_energy_j.get_or_insert(e);
+        *d = d.max(e);
+        if e > robot_bridge::ShieldConfig::default()
+            .energy_limit_j
+            .of(part)
+        {
+            self.energy_over = true;
         }
     }
 
@@ -604,6 +780,9 @@ impl MetricsBuilder {
 
     /// The body encounter just closed: count its contact, if it had one.
     fn close_body_contact(&mut self, caused: bool) {
+        if std::mem::take(&mut self.energy_over) {
+            self.contact.over_energy_limit += 1;
+        }
         if let Some((g, part, link)) = self.body_now.take()
             && g < self.body.safety
         {
@@ -647,6 +826,7 @@ impl MetricsBuilder {
             contact: self.contact,
             hand: self.arm.figures(),
             flange: self.flange.figures(),
+            shield: None,
             safe_encounters: body.safe_encounters,
             stop_times: self.stops,
             compute: self.compute,

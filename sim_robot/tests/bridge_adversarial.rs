@@ -97,6 +97,7 @@ impl Harness {
                 stamp: t,
                 hand: None,
                 body: body::Body::EMPTY,
+                age_s: 0.0,
             })
         };
         let out = *self

@@ -58,6 +58,7 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
                 stamp: t,
                 hand: None,
                 body: body::Body::EMPTY,
+                age_s: 0.0,
             }),
             Some(&q),
             DT,
@@ -80,6 +81,7 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
                 stamp: t,
                 hand: None,
                 body: body::Body::EMPTY,
+                age_s: 0.0,
             }),
             Some(&q),
             DT,
@@ -107,6 +109,7 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
             stamp: t,
             hand: None,
             body: body::Body::EMPTY,
+            age_s: 0.0,
         });
         let out = *bridge.cycle(t, spi.as_ref(), obs.as_ref(), Some(&q), DT);
         q = robot
@@ -151,10 +154,15 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
     let start_m = robot.read().unwrap();
     let start = start_m.pose;
     let mut q = start_m.q;
-    // The monitor on, and a person tracked far from the robot (the hand 1.6 m out, the body
-    // inferred around it): the monitor and the guard measure all twelve capsules every cycle.
+    // The monitor and the shield on, and a person tracked far from the robot (the hand 1.6 m
+    // out, the body inferred around it): the monitor and the guard measure all twelve capsules
+    // every cycle, and the shield verifies every command's brake against them.
     let cfg = BridgeConfig {
         ssm: robot_bridge::SsmConfig {
+            enabled: true,
+            ..Default::default()
+        },
+        shield: robot_bridge::ShieldConfig {
             enabled: true,
             ..Default::default()
         },
@@ -187,6 +195,7 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
             stamp: t,
             hand: Some(hand),
             body: person,
+            age_s: 0.0,
         });
         let out = bridge.cycle(t, sp.as_ref(), obs.as_ref(), Some(&q), DT);
         modes[(out.mode == Mode::Tracking) as usize] += 1;
@@ -211,6 +220,130 @@ fn motion_resumes_smoothly_and_the_cycle_allocates_nothing() {
         (bridge.last().motion.p - target).norm() < 1e-6,
         "resumed and arrived"
     );
+    assert!(bridge.shield().counters().checks >= 6000);
+}
+
+/// A planner that drives the flange straight at a person standing still (their right hand and
+/// forearm 0.35 m ahead along y, their head beside it when `head`), setpoints streaming at
+/// 0.4 m/s through them. The smallest true gap between the arm and the person, the flange's
+/// speed whenever they touch, the largest contact energy toward the hand, and the shield's
+/// interventions.
+fn aim_at_person(shield: Option<robot_bridge::ShieldMode>, head: bool) -> (f64, f64, f64, u64) {
+    use panda::arm::ArmModel;
+    let mut robot = SimBackend::new(PandaConfig::default());
+    let m0 = robot.read().unwrap();
+    let mut q = m0.q;
+    let cfg = BridgeConfig {
+        guard_m: 0.0,
+        shield: robot_bridge::ShieldConfig {
+            enabled: shield.is_some(),
+            mode: shield.unwrap_or_default(),
+            ..Default::default()
+        },
+        tool: panda::arm::FRANKA_HAND,
+        ..BridgeConfig::default()
+    };
+    let mut bridge = Bridge::new(cfg, &m0.pose).unwrap();
+    let model = ArmModel::with(panda::arm::FRANKA_HAND);
+    let dynamics = panda::dynamics::Dynamics::default();
+    let p0 = m0.pose.translation.vector;
+    let ahead = Vector3::new(0.0, 1.0, 0.0);
+    let arm0 = model.place(&panda::kinematics::Joints::from_row_slice(&q));
+    let tip = arm0.segments[5].1;
+    let wrist = tip + ahead * (0.35 + 0.05 + 0.10);
+    let mut person = body::Body::EMPTY;
+    person.push(body::Capsule::new(
+        body::Part::RightHand,
+        wrist,
+        wrist - ahead * 0.1,
+        0.05,
+    ));
+    person.push(body::Capsule::new(
+        body::Part::RightForearm,
+        wrist,
+        wrist + ahead * 0.26 + Vector3::new(0.0, 0.0, -0.05),
+        0.045,
+    ));
+    if head {
+        let h = wrist + Vector3::new(0.0, 0.0, 0.05);
+        person = body::Body::EMPTY;
+        person.push(body::Capsule::new(body::Part::Head, h, h, 0.10));
+    }
+    let (mut min_gap, mut touch_speed, mut energy) = (f64::INFINITY, 0.0f64, 0.0f64);
+    let mut prev = p0;
+    for k in 0..4000 {
+        let t = (k + 1) as f64 * DT;
+        let sp = p0 + ahead * (0.4 * (t - 0.5).clamp(0.0, 2.0));
+        let out = *bridge.cycle(
+            t,
+            Some(&SetpointIn {
+                stamp: t,
+                position: sp,
+                velocity: if (0.5..2.5).contains(&t) {
+                    ahead * 0.4
+                } else {
+                    Vector3::zeros()
+                },
+            }),
+            Some(&ObstacleIn {
+                stamp: t,
+                hand: None,
+                body: person,
+                age_s: 0.03,
+            }),
+            Some(&q),
+            DT,
+        );
+        let m = robot.write(&out.o_t_ee).unwrap();
+        q = m.q;
+        let p = m.pose.translation.vector;
+        let speed = (p - prev).norm() / DT;
+        prev = p;
+        let qj = panda::kinematics::Joints::from_row_slice(&q);
+        let arm = model.place(&qj);
+        for c in person.capsules() {
+            let k = arm.closest_capsule(c);
+            min_gap = min_gap.min(k.arm.gap);
+            if k.arm.gap <= 0.0 {
+                touch_speed = touch_speed.max(speed);
+                let mm = dynamics.mass_matrix(&qj);
+                let body_of = model.capsules[k.arm.link].body;
+                let inv = dynamics
+                    .inverse_inertia_at(&qj, &mm, body_of, &k.arm.surface_point)
+                    .unwrap();
+                // The flange's velocity stands for the contact point's (translation only,
+                // orientation held): the energy along the contact normal.
+                let v = out.motion.v;
+                let n = k.arm.normal;
+                energy = energy.max(0.5 * v.dot(&n).max(0.0).powi(2) / n.dot(&(inv * n)));
+            }
+        }
+    }
+    (
+        min_gap,
+        touch_speed,
+        energy,
+        bridge.shield().counters().interventions,
+    )
+}
+
+#[test]
+fn the_shield_catches_a_planner_that_aims_at_the_person() {
+    // Without the shield (and without the monitor and the guard) the arm runs into them.
+    let (gap, _, _, _) = aim_at_person(None, false);
+    assert!(gap < -0.05, "the planner does aim at the person: {gap}");
+    // SSM: the robot stops short of everyone within reach.
+    let (gap, speed, _, n) = aim_at_person(Some(robot_bridge::ShieldMode::Ssm), false);
+    assert!(gap > 0.02, "stopped short: {gap}");
+    assert_eq!(speed, 0.0);
+    assert!(n >= 1, "{n}");
+    // PFL: the robot may reach the hand, never with more than the hand's 0.49 J.
+    let (gap, _, energy, _) = aim_at_person(Some(robot_bridge::ShieldMode::Pfl), false);
+    eprintln!("pfl: gap {gap:.3} m, energy {energy:.3} J");
+    assert!(energy <= 0.49, "{energy}");
+    // ... and never moves towards a head.
+    let (gap, speed, _, _) = aim_at_person(Some(robot_bridge::ShieldMode::Pfl), true);
+    assert!(gap > 0.0 && speed == 0.0, "{gap} {speed}");
 }
 
 #[test]
@@ -251,6 +384,7 @@ fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
                 stamp: t,
                 hand: None,
                 body: body::Body::EMPTY,
+                age_s: 0.0,
             }),
             Some(&q),
             DT,
@@ -326,6 +460,7 @@ fn a_body_tracked_without_its_hand_still_stops_the_robot() {
                     stamp: t,
                     hand: None,
                     body,
+                    age_s: 0.0,
                 }),
                 Some(&q),
                 DT,

@@ -97,7 +97,7 @@ fn processes(estimates: &[(u64, msgs::ObstacleEstimate, bool)]) -> Vec<Out> {
     let mut planner = PlannerProcess::new(stage(&cfg, &sc.cell).unwrap(), cfg.period_s);
     let mut robot = SimBackend::new(PandaConfig::at_task_start(&sc.cell.task).unwrap());
     let start = robot.read().unwrap();
-    let mut bridge = BridgeStage::new(bridge_config(&sc.cell, false), start).unwrap();
+    let mut bridge = BridgeStage::new(bridge_config(&sc.cell, false, None), start).unwrap();
     let prefix = format!("hrc_t_equiv_{}", std::process::id());
     let ipc = Ipc::new("equivalence", &prefix).unwrap();
     let mut est_pub = ipc.publisher(topics::OBSTACLE).unwrap();

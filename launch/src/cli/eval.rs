@@ -27,6 +27,10 @@ pub struct Args {
     /// Switch the ISO/TS 15066 monitor on.
     #[arg(long)]
     pub ssm: bool,
+    /// The bridge's safety shield, each value a configuration of every controller (comma
+    /// separated): `off`, `ssm` (the default, as `hrc sim` and the launch files), `pfl`.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = vec![super::ShieldArg::Ssm])]
+    pub shield: Vec<super::ShieldArg>,
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -57,7 +61,8 @@ pub fn run(a: Args) -> Result<()> {
         "no scenario files in {}",
         a.suite.display()
     );
-    let configs = eval::expand(&a.controller, &a.xi, a.ssm)?;
+    let shields: Vec<_> = a.shield.iter().map(|s| s.mode()).collect();
+    let configs = eval::expand(&a.controller, &a.xi, a.ssm, &shields)?;
     let mut rows = Vec::new();
     let mut scenario_rows = Vec::new();
     for cfg in configs {

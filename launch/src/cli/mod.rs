@@ -54,6 +54,29 @@ pub fn parse_secs(s: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// The bridge's safety shield on the command line: `off`, `ssm` (standstill before contact) or
+/// `pfl` (contact only below the body part's energy limit).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ShieldArg {
+    /// No shield.
+    Off,
+    /// Speed and separation.
+    Ssm,
+    /// Power and force limiting.
+    Pfl,
+}
+
+impl ShieldArg {
+    /// The mode, `None` for off.
+    pub fn mode(self) -> Option<robot_bridge::ShieldMode> {
+        match self {
+            Self::Off => None,
+            Self::Ssm => Some(robot_bridge::ShieldMode::Ssm),
+            Self::Pfl => Some(robot_bridge::ShieldMode::Pfl),
+        }
+    }
+}
+
 /// Keep the scenarios at odd (1st, 3rd, …) or even file positions: a tune/report split.
 pub fn split<T>(items: Vec<T>, split: Option<&str>) -> anyhow::Result<Vec<T>> {
     let keep = match split {

@@ -43,6 +43,10 @@ pub struct Args {
     /// Switch the ISO/TS 15066 monitor in the bridge on.
     #[arg(long)]
     pub ssm: bool,
+    /// The bridge's safety shield: a verified braking check every cycle (on by default, as in
+    /// the launch files' bridge).
+    #[arg(long, value_enum, default_value_t = super::ShieldArg::Ssm)]
+    pub shield: super::ShieldArg,
     /// Where camera observations come from, replacing the scenario's `sim_camera.source`:
     /// `markers` (noise model) or `rendered` (rendered frames through the AprilTag detector).
     #[arg(long, value_enum)]
@@ -87,6 +91,7 @@ pub fn run(a: Args) -> Result<()> {
         xi: a.xi,
         seed: a.seed,
         ssm: a.ssm,
+        shield: a.shield.mode(),
         // No trace without --out: memory stays flat however long the run.
         trace_every: if a.out.is_some() { 10 } else { 0 },
         ..sim::SimOptions::default()

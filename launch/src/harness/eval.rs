@@ -23,31 +23,51 @@ pub struct Config {
     pub xi: Option<f64>,
     /// ISO/TS 15066 monitor on.
     pub ssm: bool,
+    /// The bridge's safety shield, in this mode.
+    pub shield: Option<robot_bridge::ShieldMode>,
 }
 
-/// The configurations of a run: `bspline-hmm` once per xi (each checked by the planner's own
-/// rule), every other controller once.
-pub fn expand(controllers: &[Controller], xis: &[f64], ssm: bool) -> Result<Vec<Config>> {
+/// The configurations of a run, for each shield setting: `bspline-hmm` once per xi (each
+/// checked by the planner's own rule), every other controller once.
+pub fn expand(
+    controllers: &[Controller],
+    xis: &[f64],
+    ssm: bool,
+    shields: &[Option<robot_bridge::ShieldMode>],
+) -> Result<Vec<Config>> {
     for &x in xis {
         planner::xi::check(x).context("--xi")?;
     }
     let mut configs = Vec::new();
-    for &controller in controllers {
-        if controller == Controller::BsplineHmm {
-            configs.extend(xis.iter().map(|&x| Config {
-                controller,
-                xi: Some(x),
-                ssm,
-            }));
-        } else {
-            configs.push(Config {
-                controller,
-                xi: None,
-                ssm,
-            });
+    for &shield in shields {
+        for &controller in controllers {
+            if controller == Controller::BsplineHmm {
+                configs.extend(xis.iter().map(|&x| Config {
+                    controller,
+                    xi: Some(x),
+                    ssm,
+                    shield,
+                }));
+            } else {
+                configs.push(Config {
+                    controller,
+                    xi: None,
+                    ssm,
+                    shield,
+                });
+            }
         }
     }
     Ok(configs)
+}
+
+/// The shield mode's name, `off` without one.
+pub fn shield_name(s: Option<robot_bridge::ShieldMode>) -> &'static str {
+    match s {
+        None => "off",
+        Some(robot_bridge::ShieldMode::Ssm) => "ssm",
+        Some(robot_bridge::ShieldMode::Pfl) => "pfl",
+    }
 }
 
 /// Aggregate of one configuration.
@@ -59,12 +79,35 @@ pub struct Row {
     pub xi: Option<f64>,
     /// Monitor on.
     pub ssm: bool,
+    /// The shield: `off`, `ssm` or `pfl`.
+    #[serde(default = "shield_off")]
+    pub shield: String,
+    /// Shield interventions per minute of simulated time (shield on).
+    #[serde(default)]
+    pub shield_interventions_per_min: Option<f64>,
+    /// Share of the time on the shield's verified brake (%, shield on).
+    #[serde(default)]
+    pub shield_braking_pct: Option<f64>,
+    /// What the guarantee assumed and did not get, all runs: estimates faster than the bound,
+    /// stale-stream cycles, people forgotten after being lost.
+    #[serde(default)]
+    pub shield_assumptions: Option<[u64; 3]>,
+    /// Share of the time a part of the true person lay outside the estimate's reach (%).
+    #[serde(default)]
+    pub shield_outside_pct: Option<f64>,
     /// Runs.
     pub runs: usize,
     /// Encounters, all runs (whole arm: the headline).
     pub encounters: u32,
     /// Robot-caused encounters, all runs.
     pub robot_caused: u32,
+    /// Encounters with a contact above the part's energy limit, all runs (what PFL must keep
+    /// at 0).
+    #[serde(default)]
+    pub over_energy_limit: u32,
+    /// The largest energy the robot brought into a contact, all runs (J).
+    #[serde(default)]
+    pub max_energy_j: Option<f64>,
     /// Robot-caused encounters over all encounters (%).
     pub robot_caused_pct: Option<f64>,
     /// rho over all encounters (%).
@@ -115,6 +158,10 @@ pub struct FlangeRow {
     pub min_distance_m: Option<f64>,
 }
 
+fn shield_off() -> String {
+    "off".into()
+}
+
 fn mean_sd(v: &[f64]) -> (f64, f64) {
     if v.is_empty() {
         return (f64::NAN, f64::NAN);
@@ -161,6 +208,7 @@ pub fn run_jobs(
                         xi: job.cfg.xi,
                         seed: Some(sc.seed.wrapping_add(1000 * job.seed)),
                         ssm: job.cfg.ssm,
+                        shield: job.cfg.shield,
                         trace_every: 0,
                         ..SimOptions::default()
                     };
@@ -249,18 +297,20 @@ pub fn per_scenario(
 /// A Markdown table of per-scenario rows: safety and productivity side by side.
 pub fn scenario_table(rows: &[ScenarioRow]) -> String {
     let mut s = String::from(
-        "| scenario | controller | xi | encounters | rho (%) | robot-caused | min gap (m) | flange: enc. | rho (%) | robot-caused | min dist (m) | time overhead (%) | passed (%) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| scenario | controller | xi | shield | encounters | rho (%) | robot-caused | over energy limit | min gap (m) | flange: enc. | rho (%) | robot-caused | min dist (m) | time overhead (%) | passed (%) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.0} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.0} |\n",
             r.scenario,
             r.row.controller,
             opt(r.row.xi, 2),
+            r.row.shield,
             r.row.encounters,
             opt(r.row.rho_pct, 1),
             r.row.robot_caused,
+            r.row.over_energy_limit,
             opt(r.row.min_distance_m, 3),
             r.row.flange.encounters,
             opt(r.row.flange.rho_pct, 1),
@@ -310,13 +360,47 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
         .map(|r| (r.metrics.task_time_s / r.metrics.nominal_task_time_s - 1.0) * 100.0)
         .sum::<f64>()
         / done.len().max(1) as f64;
+    let shield: Vec<_> = runs
+        .iter()
+        .filter_map(|r| r.metrics.shield.as_ref())
+        .collect();
+    let on = cfg.shield.is_some() && !shield.is_empty();
     Row {
         controller: cfg.controller.name().into(),
         xi: cfg.xi,
         ssm: cfg.ssm,
+        shield: shield_name(cfg.shield).into(),
+        shield_interventions_per_min: on.then(|| {
+            shield.iter().map(|s| s.interventions).sum::<u64>() as f64 / (simulated / 60.0)
+        }),
+        shield_braking_pct: on
+            .then(|| 100.0 * shield.iter().map(|s| s.braking_s).sum::<f64>() / simulated),
+        shield_outside_pct: on.then(|| {
+            100.0
+                * shield
+                    .iter()
+                    .filter_map(|s| s.outside_estimate_s)
+                    .sum::<f64>()
+                / simulated
+        }),
+        shield_assumptions: on.then(|| {
+            [
+                shield.iter().filter_map(|s| s.over_speed).sum(),
+                shield.iter().filter_map(|s| s.stale_cycles).sum(),
+                shield.iter().filter_map(|s| s.forgotten).sum(),
+            ]
+        }),
         runs: runs.len(),
         encounters,
         robot_caused,
+        over_energy_limit: runs
+            .iter()
+            .map(|r| r.metrics.contact.over_energy_limit)
+            .sum(),
+        max_energy_j: runs
+            .iter()
+            .filter_map(|r| r.metrics.contact.max_energy_j)
+            .reduce(f64::max),
         robot_caused_pct: (encounters > 0).then(|| 100.0 * robot_caused as f64 / encounters as f64),
         rho_pct: (encounters > 0).then(|| 100.0 * safe as f64 / encounters as f64),
         delta_l_mean: dlm,
@@ -341,22 +425,22 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
 }
 
 /// A Markdown table of rows. When an `ssm-stop` row is among them, every row's time overhead
-/// is also given relative to that row's (same monitor setting): the stop-only baseline is what
+/// is also given relative to that row's (same monitor setting, no shield): the stop-only baseline is what
 /// a controller has to beat on productivity.
 pub fn table(rows: &[Row]) -> String {
     let ssm_overhead = |ssm: bool| {
         rows.iter()
-            .find(|r| r.controller == "ssm-stop" && r.ssm == ssm)
+            .find(|r| r.controller == "ssm-stop" && r.ssm == ssm && r.shield == "off")
             .map(|r| r.time_overhead_pct)
     };
     let relative = rows.iter().any(|r| r.controller == "ssm-stop");
     let mut s = String::from(
-        "| controller | xi | SSM | runs | encounters | rho (%) | robot-caused | ΔL | T_stop (s) | T_comp (µs) | completed (%) | passed (%) | time overhead (%) |",
+        "| controller | xi | SSM | shield | interventions / min | braking (%) | runs | encounters | rho (%) | robot-caused | over energy limit | ΔL | T_stop (s) | T_comp (µs) | completed (%) | passed (%) | time overhead (%) |",
     );
     if relative {
         s += " overhead / ssm-stop's |";
     }
-    s += " min gap (m) | flange: rho (%) | robot-caused | min dist (m) | limit viol. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|";
+    s += " min gap (m) | flange: rho (%) | robot-caused | min dist (m) | limit viol. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|";
     if relative {
         s += "---|";
     }
@@ -364,16 +448,20 @@ pub fn table(rows: &[Row]) -> String {
     for r in rows {
         let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} ({}) | {:.3} ± {:.3} | {} | {:.2} ± {:.2} | {:.0} | {:.0} | {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} ({}) | {} | {:.3} ± {:.3} | {} | {:.2} ± {:.2} | {:.0} | {:.0} | {:.1} |",
             r.controller,
             opt(r.xi, 2),
             if r.ssm { "on" } else { "off" },
+            r.shield,
+            opt(r.shield_interventions_per_min, 1),
+            opt(r.shield_braking_pct, 1),
             r.runs,
             r.encounters,
             opt(r.rho_pct, 2),
             r.robot_caused,
             r.robot_caused_pct
                 .map_or("–".into(), |p| format!("{p:.1} %")),
+            r.over_energy_limit,
             r.delta_l_mean,
             r.delta_l_sd,
             match (r.t_stop_mean_s, r.t_stop_sd_s) {

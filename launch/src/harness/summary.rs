@@ -58,7 +58,9 @@ pub fn from_recording(
     for _ in 0..rec.states.last().map_or(0, |s| s.rec.robot_errors) {
         m.limit_violation();
     }
-    let metrics = m.finish(finish.done_at(), t_end);
+    let mut metrics = m.finish(finish.done_at(), t_end);
+    metrics.shield =
+        sim_robot::metrics::ShieldFigures::from_modes(rec.states.iter().map(|s| s.rec.mode), t_end);
     let passed = super::sim::passed(sc, hand_left, &metrics, finish.done_at());
     Ok((metrics, passed))
 }

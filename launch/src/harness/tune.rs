@@ -239,6 +239,7 @@ pub fn sweep(
         controller: Controller::BsplineHmm,
         xi: None,
         ssm: false,
+        shield: None,
     };
     // One copy of the suite per point, with the point's parameters applied.
     let mut suites = Vec::with_capacity(points.len());

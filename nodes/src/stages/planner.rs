@@ -8,7 +8,7 @@
 //!   *cautious*: it keeps the last hand it knew and holds the phase (alpha capped at 0) until
 //!   estimates return.
 //! * **The bridge's verdict** ([`speed_cap`]): tracking, the separation monitor's speed scale
-//!   caps alpha; a stale obstacle stream or a protective stop holds the phase (the robot stops,
+//!   caps alpha; a stale obstacle stream, a protective stop or the shield's brake holds the phase (the robot stops,
 //!   so the path must not run away from it); a stale *setpoint* stream does not — the bridge is
 //!   waiting for this stage (start-up, or a restarted planner).
 
@@ -42,7 +42,7 @@ impl RobotFeedback {
             ee,
             q,
             mode: out.mode,
-            speed_scale: out.ssm.map_or(1.0, |v| v.speed_scale),
+            speed_scale: out.speed_scale(),
         }
     }
 }
@@ -52,7 +52,7 @@ pub fn speed_cap(mode: Mode, speed_scale: f64) -> f64 {
     match mode {
         Mode::Tracking => speed_scale,
         Mode::StaleSetpoint => 1.0,
-        Mode::StaleObstacle | Mode::ProtectiveStop => 0.0,
+        Mode::StaleObstacle | Mode::ProtectiveStop | Mode::ShieldBrake => 0.0,
     }
 }
 
