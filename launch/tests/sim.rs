@@ -711,3 +711,98 @@ fn the_robot_waits_for_a_still_person_without_chattering_or_wiggling() {
     assert!(c_hand > 10 * crossings.max(1), "{c_hand} vs {crossings}");
     assert!(t_hand > 2.0 * travel, "{t_hand} vs {travel}");
 }
+
+/// Under the bridge's safety shield (`docs/design.md` §12), the paper's method keeps its
+/// behaviour on the paper's snapshots: in PFL mode the path bends and the robot slows for a
+/// hand resting beside the path (SSM mode waits for it: a hand at rest may start at 2 m/s at
+/// any moment), and in SSM mode it stops for a hand in front of it, waits and resumes — never
+/// moving into the person.
+#[test]
+fn under_the_shield_the_path_still_bends_and_slows_and_the_robot_stops_in_front_of_a_hand() {
+    let shield = |mode| SimOptions {
+        trace_every: 1,
+        shield: Some(mode),
+        ..SimOptions::default()
+    };
+    // The demo's resting hand, with the hand-only model's own bending (as the test above).
+    let (mut sc, dir) = demo();
+    sc.cell.operator.infer_body = false;
+    sc.sim_camera.line_of_sight = false;
+    sc.cell.planner.avoidance.restart_s = 0.0;
+    let r = sim::run(&sc, &dir, &shield(robot_bridge::ShieldMode::Pfl)).unwrap();
+    let m = &r.metrics;
+    assert!(m.completed && m.limit_violations == 0, "{m:?}");
+    assert_eq!(m.contact.over_energy_limit, 0, "{m:?}");
+    let near: Vec<&sim::TraceRow> = r
+        .trace
+        .iter()
+        .filter(|t| t.hand.is_some_and(|h| (h - t.ee).norm() < 0.30))
+        .collect();
+    assert!(near.iter().any(|t| t.alpha < 0.7), "it slowed");
+    // Less than without the shield (above 0.05 m), which slows the robot while it bends.
+    let bend = near.iter().map(|t| off_path(&r, &t.ee)).fold(0.0, f64::max);
+    assert!(bend > 0.02, "the path bent around the hand: {bend} m");
+    assert!(
+        m.shield.as_ref().is_some_and(|s| s.mode == Some("pfl")),
+        "{:?}",
+        m.shield
+    );
+    // A hand appearing on the path ahead: alpha reaches 0, the robot waits and resumes.
+    let (sc, dir) = scenario("03_sudden_front.toml");
+    let r = sim::run(&sc, &dir, &shield(robot_bridge::ShieldMode::Ssm)).unwrap();
+    let m = &r.metrics;
+    assert!(m.completed && m.limit_violations == 0, "{m:?}");
+    assert_eq!(m.robot_caused, 0, "{m:?}");
+    assert!(m.t_stop_s.is_some(), "alpha reached 0");
+    let last = r
+        .trace
+        .iter()
+        .rposition(|t| t.alpha < 0.1 && t.hand.is_some())
+        .expect("it waited");
+    assert!(
+        r.trace[last..].iter().any(|t| t.alpha == 1.0),
+        "and resumed"
+    );
+}
+
+/// Recorded people tracked by nine markers (the suite's 44–51, every body point measured):
+/// under the shield in SSM mode the robot never moves into them; in PFL mode no contact it
+/// causes is above the body part's energy limit.
+#[test]
+fn under_the_shield_the_robot_never_moves_into_a_fully_tracked_person() {
+    let suite = Scenario::load_suite(&suite_dir()).unwrap();
+    let tracked: Vec<_> = suite
+        .iter()
+        .filter(|(p, _)| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.ends_with("_markers.toml"))
+        })
+        .collect();
+    assert_eq!(tracked.len(), 8);
+    for (path, sc) in tracked {
+        let dir = path.parent().unwrap();
+        for mode in [robot_bridge::ShieldMode::Ssm, robot_bridge::ShieldMode::Pfl] {
+            let r = sim::run(
+                sc,
+                dir,
+                &SimOptions {
+                    trace_every: 0,
+                    shield: Some(mode),
+                    ..SimOptions::default()
+                },
+            )
+            .unwrap();
+            let m = &r.metrics;
+            assert_eq!(m.limit_violations, 0, "{}", sc.name);
+            assert_eq!(
+                m.contact.over_energy_limit, 0,
+                "{} {mode:?}: {m:?}",
+                sc.name
+            );
+            if mode == robot_bridge::ShieldMode::Ssm {
+                assert_eq!(m.robot_caused, 0, "{}: {:?}", sc.name, m.contact);
+            }
+        }
+    }
+}

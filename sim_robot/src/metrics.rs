@@ -273,19 +273,23 @@ pub fn outside_estimate(
         .map(|h| body::Capsule::new(body::Part::RightHand, h, h, HAND_RADIUS_M));
     person.capsules().iter().any(|c| {
         let grow = cfg.measurement_error_m + cfg.speed_mps.of(c.part) * since;
-        let inside = |e: &body::Capsule| {
-            [c.a, c.b].iter().all(|p| {
-                let (_, x) = body::geometry::closest_on_segment(p, &e.a, &e.b);
-                (p - x).norm() + c.radius <= e.radius + grow + 1e-9
-            })
+        // Five points along the true capsule's axis, each inside some estimated capsule of its
+        // part (the union of the elbow's swivel capsules holds a forearm none holds alone).
+        let inside = |p: &Vector3<f64>, e: &body::Capsule| {
+            let (_, x) = body::geometry::closest_on_segment(p, &e.a, &e.b);
+            (p - x).norm() + c.radius <= e.radius + grow + 1e-9
         };
-        !(est
-            .body
-            .capsules()
-            .iter()
-            .filter(|e| e.part == c.part)
-            .any(inside)
-            || (c.part == body::Part::RightHand && hand.as_ref().is_some_and(inside)))
+        (0..5).any(|k| {
+            let p = c.a + (c.b - c.a) * (k as f64 / 4.0);
+            !(est
+                .body
+                .capsules()
+                .iter()
+                .filter(|e| e.part == c.part)
+                .any(|e| inside(&p, e))
+                || (c.part == body::Part::RightHand
+                    && hand.as_ref().is_some_and(|h| inside(&p, h))))
+        })
     })
 }
 
