@@ -4,7 +4,8 @@
 //! Each cycle the bridge proposes a command (the filter's next state). The shield accepts it
 //! only if the robot, commanded there and then braked to rest along its path, cannot touch the
 //! person while it moves (`ssm`), or can touch a body part only below that part's energy limit
-//! (`pfl`) — for every motion of the person within its speed bounds. Otherwise the command is
+//! (`pfl`) — for every motion of the person within its speed bounds. Otherwise the bridge offers
+//! the same command slowed (`crate::bridge::SHIELD_SLOW`), and failing that the command is
 //! replaced by the next step of the last braking trajectory that was verified, so the robot is
 //! always on a trajectory that was proven safe one cycle earlier.
 //!
@@ -33,11 +34,13 @@
 //!   keeps the robot waiting until it is seen again, for at most `hidden_hold_s` more (counted:
 //!   the guarantee assumes a person lost that long has left the cell).
 //! * **PFL** (`mode = "pfl"`): a slice may reach a body part if the robot's largest contact
-//!   energy there, `½ vᵀ Λ v` at the robot capsule's closest point and ends (`panda::dynamics`:
-//!   Gaz et al.'s inertia, the tool's, the rotors'), stays under the part's limit
+//!   energy there, `½ vᵀ Λ v` at the robot capsule's ends and middle (`panda::dynamics`: Gaz et
+//!   al.'s inertia, the tool's, the rotors'; at the measured configuration, with
+//!   [`PFL_INERTIA_MARGIN`]), stays under the part's limit
 //!   (`energy_limit_j`: ISO/TS 15066-derived, hand 0.49 J, forearm 1.3 J, upper arm 1.5 J, torso
 //!   1.6 J, head 0.11 J). Never for the head (no motion towards it), and never where the robot's
-//!   capsule comes down towards the table plane (`table_z_m`) with less room under it than the
+//!   capsule comes down towards the table plane (`table_z_m`: over the slice, or faster than
+//!   1 cm/s at an end at its start) with less room under it than the
 //!   part's thickness plus `clamp_clearance_m`: a part there can be clamped between the robot
 //!   and the table (a contact while the capsule moves level or up pushes the part aside, a
 //!   transient contact). The person's mass is left out (the robot's alone is the larger

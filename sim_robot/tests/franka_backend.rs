@@ -128,6 +128,7 @@ impl Rig {
             stamp: now,
             hand: None,
             body: body::Body::EMPTY,
+            age_s: 0.0,
         };
         self.cycles += 1;
         self.stage
