@@ -412,7 +412,7 @@ fn killing_the_planner_stops_the_robot_within_the_limits_and_the_run_continues()
     let rec = Recording::load(&out.join("run.mcap")).unwrap();
     let states: Vec<_> = rec.states.iter().map(|a| &a.rec).collect();
     // The bridge noticed the silence and stopped the robot under control, twice: where it
-    // turned from tracking to at least 0.5 s of stale setpoints (the stall, then the kill), and
+    // turned from tracking (or the shield's brake) to at least 0.5 s of stale setpoints (the stall, then the kill), and
     // it tracked again in between.
     let stale_for = |i: usize| {
         states[i..]
@@ -423,7 +423,10 @@ fn killing_the_planner_stops_the_robot_within_the_limits_and_the_run_continues()
     let turns: Vec<usize> = (1..states.len())
         .filter(|&i| {
             states[i].mode == msgs::bridge_mode::STALE_SETPOINT
-                && states[i - 1].mode == msgs::bridge_mode::TRACKING
+                && matches!(
+                    states[i - 1].mode,
+                    msgs::bridge_mode::TRACKING | msgs::bridge_mode::SHIELD_BRAKE
+                )
                 && stale_for(i) >= 500
         })
         .collect();

@@ -157,15 +157,10 @@ mod tests {
         assert_eq!(b.backend, crate::backends::BackendKind::Sim);
         assert_eq!(
             b.bridge,
-            robot_bridge::BridgeConfig {
-                shield: robot_bridge::ShieldConfig {
-                    enabled: true,
-                    ..Default::default()
-                },
-                ..Default::default()
-            },
-            "the file shows the defaults, with the shield switched on"
+            robot_bridge::BridgeConfig::default(),
+            "the file shows the defaults"
         );
+        assert!(b.bridge.shield.enabled);
         let e = parse::<crate::planner::PlannerNodeConfig>("stale_after = 0.2").unwrap_err();
         assert!(e.contains("stale_after"), "{e}");
         let e =

@@ -123,7 +123,7 @@ impl PerPart {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ShieldConfig {
-    /// Switch.
+    /// Switch (on by default: a bridge without it relies on rules that are not a guarantee).
     pub enabled: bool,
     /// `ssm` or `pfl`.
     pub mode: ShieldMode,
@@ -168,7 +168,7 @@ pub struct ShieldConfig {
 impl Default for ShieldConfig {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             mode: ShieldMode::Ssm,
             speed_mps: PerPart {
                 hand: 2.0,

@@ -32,6 +32,18 @@ static GLOBAL: Counting = Counting;
 
 const DT: f64 = 1e-3;
 
+/// The bridge's defaults without the shield: for what the filter, the watchdog and the monitor
+/// do on their own.
+fn no_shield() -> BridgeConfig {
+    BridgeConfig {
+        shield: robot_bridge::ShieldConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        ..BridgeConfig::default()
+    }
+}
+
 /// Drive at constant velocity `v` along y through the middle of the workspace; then cut the
 /// chosen stream and measure the stop: the speed, the time and distance to rest, and the
 /// deceleration and jerk the joints allowed along the motion when the stream was cut.
@@ -40,7 +52,8 @@ fn stop_after_cut(cut_setpoints: bool) -> (f64, f64, f64, f64, f64) {
     let start_m = robot.read().unwrap();
     let start = start_m.pose;
     let mut q = start_m.q;
-    let mut bridge = Bridge::new(BridgeConfig::default(), &start).unwrap();
+    // The watchdog's own stop: the shield (which would brake a stale stream its own way) off.
+    let mut bridge = Bridge::new(no_shield(), &start).unwrap();
     let lim = bridge.config().limits;
     // Go to the start of the line first.
     let a = Vector3::new(0.45, -0.3, 0.3);
@@ -354,7 +367,7 @@ fn the_ruckig_filter_follows_stops_and_resumes_within_the_limits() {
     let mut q = start_m.q;
     let cfg = BridgeConfig {
         filter: robot_bridge::FilterKind::Ruckig,
-        ..BridgeConfig::default()
+        ..no_shield()
     };
     let mut bridge = Bridge::new(cfg, &start).unwrap();
     let lim = cfg.limits;
@@ -434,12 +447,13 @@ fn a_body_tracked_without_its_hand_still_stops_the_robot() {
         let mut robot = SimBackend::new(PandaConfig::default());
         let m0 = robot.read().unwrap();
         let mut q = m0.q;
+        // The monitor's own stop (the shield off).
         let cfg = BridgeConfig {
             ssm: robot_bridge::SsmConfig {
                 enabled: true,
                 ..Default::default()
             },
-            ..BridgeConfig::default()
+            ..no_shield()
         };
         let mut bridge = Bridge::new(cfg, &m0.pose).unwrap();
         let (a, v) = (Vector3::new(0.45, -0.3, 0.3), Vector3::new(0.0, 0.2, 0.0));
