@@ -279,7 +279,8 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
         rec.markers.len()
     );
     // Agreement with the lockstep simulation of the same scenario (same seed): both complete;
-    // task time within 0.5 s, minimum distance within 2 cm, the same number of encounters.
+    // task time within 0.5 s, minimum distance from 2 cm nearer to 5 cm farther (the shield waits
+    // on the processes' older estimates), the same number of encounters.
     let o = hrc()
         .args(["sim", "--json", "--scenario"])
         .arg(root().join("launch/scenarios/demo.toml"))
@@ -290,7 +291,10 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
     assert_eq!(sim["completed"], true);
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
     let dt = (f(m, "task_time_s") - f(&sim, "task_time_s")).abs();
-    let dd = (f(m, "min_distance_m") - f(&sim, "min_distance_m")).abs();
+    // The processes' estimates are older than the lockstep's (real latency, more under load),
+    // and the shield's reach grows with their age: the robot may wait farther from the person,
+    // never nearer.
+    let dd = f(m, "min_distance_m") - f(&sim, "min_distance_m");
     assert!(
         dt < 0.5,
         "task time: up {} vs sim {}",
@@ -298,7 +302,7 @@ fn up_runs_the_default_launch_file_end_to_end_and_agrees_with_hrc_sim() {
         sim["task_time_s"]
     );
     assert!(
-        dd < 0.02,
+        (-0.02..0.05).contains(&dd),
         "min distance: up {} vs sim {}",
         m["min_distance_m"],
         sim["min_distance_m"]
@@ -540,8 +544,9 @@ fn a_killed_recorder_is_restarted_and_its_file_recovered_and_the_arm_agrees_with
     assert!(o.status.success());
     let sim: Value = serde_json::from_slice(&o.stdout).unwrap();
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+    // Farther in the processes is the shield waiting on older estimates (as above).
     assert!(
-        (f(m, "min_distance_m") - f(&sim, "min_distance_m")).abs() < 0.02,
+        (-0.02..0.05).contains(&(f(m, "min_distance_m") - f(&sim, "min_distance_m"))),
         "whole-arm min gap: up {} vs sim {}",
         m["min_distance_m"],
         sim["min_distance_m"]
