@@ -335,8 +335,8 @@ pub struct Shield {
     dynamics: Dynamics,
     /// The start of the last verified braking trajectory and its limits.
     verified: (Motion, Limits),
-    /// The braking trajectory being followed: its state and limits.
-    braking: Option<(Motion, Limits)>,
+    /// Following the verified brake (whose current state `verified` then holds).
+    braking: bool,
     memory: Option<Memory>,
     /// An estimate has arrived.
     known: bool,
@@ -379,7 +379,7 @@ impl Shield {
                 ..Dynamics::default()
             },
             verified: (Motion::rest(p), Limits::BRIDGE_DEFAULT),
-            braking: None,
+            braking: false,
             memory: None,
             known: false,
             stale_now: true,
@@ -402,7 +402,7 @@ impl Shield {
 
     /// Whether the robot follows the verified brake.
     pub fn braking(&self) -> bool {
-        self.braking.is_some()
+        self.braking
     }
 
     /// Take in this cycle's view of the person: the newest estimate, if any has arrived.
@@ -432,11 +432,12 @@ impl Shield {
             {
                 self.counters.over_speed += 1;
             }
-            let age = if p.age_s.is_finite() {
-                p.age_s.max(0.0)
-            } else {
-                0.0
-            };
+            // An age that is not a number says nothing of when they were measured: the last
+            // person keeps growing rather than being taken as just measured.
+            if !(p.age_s.is_finite() && p.stamp.is_finite()) {
+                return;
+            }
+            let age = p.age_s.max(0.0);
             // Even from a stale stream: the reach grows with the time since it was measured.
             self.memory = Some(Memory {
                 body: *p.body,
@@ -513,7 +514,7 @@ impl Shield {
         match self.verify(now, current, candidate, &limits, q) {
             Ok(()) => {
                 self.verified = (*candidate, limits);
-                self.braking = None;
+                self.braking = false;
                 true
             }
             Err(why) => {
@@ -537,16 +538,16 @@ impl Shield {
             self.counters.unverifiable += 1;
         }
         self.counters.braking_cycles += 1;
-        if self.braking.is_none() {
+        if !self.braking {
             self.counters.interventions += 1;
         }
-        let (mut m, l) = self.braking.unwrap_or(self.verified);
+        let (mut m, l) = self.verified;
         let f = brake_filter(&l);
         let steps = ((dt / 1e-3).round() as usize).max(1);
         for _ in 0..steps {
             m = f.step(&m, Target::Stop, 1.0, 1e-3);
         }
-        self.braking = Some((m, l));
+        self.braking = true;
         self.verified = (m, l);
         m
     }

@@ -286,30 +286,7 @@ fn run(mode: ShieldMode, n: u64, per_state: u64, speed_factor: f64, seed: u64) -
                         continue;
                     }
                     match mode {
-                        ShieldMode::Ssm => {
-                            if tally.contacts_moving == 0 && std::env::var("SHIELD_DEBUG").is_ok() {
-                                eprintln!(
-                                    "max dq={:.3} contact k={k} of {} gap={:.4} speed={:.4} part={:?} link={} since={since:.3} age={age:.3} v0={:.3} cand_v={:.3} kinds={:?} dist0={:.3}",
-                                    robot.dq.iter().map(|d| d.amax()).fold(0.0, f64::max),
-                                    robot.poses.len(),
-                                    contact.arm.gap,
-                                    robot.speed[k],
-                                    c.part,
-                                    contact.arm.link,
-                                    current.v.norm(),
-                                    cand.v.norm(),
-                                    m.iter()
-                                        .map(|x| match x.1 {
-                                            Kind::Dart(_) => "dart",
-                                            Kind::Sweep(_) => "sweep",
-                                            Kind::Reach(..) => "reach",
-                                        })
-                                        .collect::<Vec<_>>(),
-                                    robot.poses[0].closest_capsule(c).arm.gap,
-                                );
-                            }
-                            tally.contacts_moving += 1
-                        }
+                        ShieldMode::Ssm => tally.contacts_moving += 1,
                         ShieldMode::Pfl => {
                             tally.pfl_contacts += 1;
                             let link = contact.arm.link;
@@ -394,4 +371,44 @@ fn people_faster_than_the_bound_break_the_guarantee() {
     let t = run(ShieldMode::Ssm, 500, 25, 3.0, 3);
     eprintln!("control: {t:?}");
     assert!(t.contacts_moving > 0, "{t:?}");
+}
+
+#[test]
+fn an_estimate_without_a_finite_age_is_not_taken_as_fresh() {
+    // A hand 0.6 m from the arm, measured at t = 0; at t = 1 s an estimate of the same place
+    // arrives whose age is not a number. Taken as measured then, the command would pass; the
+    // shield keeps the person measured at 0, grown by 2 m/s × 1 s, and refuses it.
+    let q = Q_HOME;
+    let model = ArmModel::with(FRANKA_HAND);
+    let p = flange_pose(&Joints::from_row_slice(&q)).translation.vector;
+    let current = Motion {
+        p,
+        v: Vector3::new(0.0, 0.2, 0.0),
+        a: Vector3::zeros(),
+    };
+    let cand = SecondOrderFilter {
+        omega: 40.0,
+        limits: Limits::BRIDGE_DEFAULT,
+    }
+    .step(&current, Target::Track(p, current.v), 1.0, 1e-3);
+    let hand = p + Vector3::new(0.6, 0.0, 0.0);
+    let body = Body::sphere(Part::RightHand, hand, 0.05);
+    let seen = |age_s: f64, stamp: f64| PersonIn {
+        body: &body,
+        stamp,
+        age_s,
+        fresh: true,
+    };
+    let cfg = ShieldConfig {
+        braking_decel: BRAKE.a_max,
+        braking_jerk: BRAKE.j_max,
+        ..ShieldConfig::default()
+    };
+    let mut fresh = Shield::new(cfg, model, Payload::FRANKA_HAND, p);
+    fresh.observe(Some(&seen(0.0, 1.0)));
+    assert!(fresh.verify(1.0, &current, &cand, &BRAKE, Some(&q)).is_ok());
+    let mut s = Shield::new(cfg, model, Payload::FRANKA_HAND, p);
+    s.observe(Some(&seen(0.0, 0.0)));
+    s.observe(Some(&seen(f64::NAN, 1.0)));
+    assert!(s.verify(1.0, &current, &cand, &BRAKE, Some(&q)).is_err());
 }
