@@ -179,6 +179,57 @@ fn up_with_an_invalid_scenario_is_refused_and_writes_nothing() {
 }
 
 #[test]
+fn up_without_a_process_for_a_rendered_camera_or_with_one_too_many_is_refused() {
+    let dir = tmp("cams-up");
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let two = root.join("scenarios/two_cameras.toml");
+    let demo = root.join("scenarios/demo.toml");
+    let cases: [(&Path, &[&str], &str); 2] = [
+        // Camera 1 renders and nobody detects in its frames.
+        (
+            &two,
+            &["sim_robot"],
+            "extra_cameras[0] renders frames, but the launch file starts no camera1",
+        ),
+        // The demo's cell has one camera.
+        (
+            &demo,
+            &["sim_robot", "camera1"],
+            "\"camera1\" is camera 1, but the cell has 1 camera",
+        ),
+    ];
+    for (scenario, processes, said) in cases {
+        let list: Vec<String> = processes
+            .iter()
+            .map(|p| format!("[[process]]\nname = \"{p}\"\n"))
+            .collect();
+        std::fs::write(
+            dir.join("launch.toml"),
+            format!(
+                "scenario = {:?}\n{}",
+                scenario.display().to_string(),
+                list.concat()
+            ),
+        )
+        .unwrap();
+        let out = dir.join("run");
+        let o = hrc()
+            .arg("up")
+            .arg(dir.join("launch.toml"))
+            .args(["--prefix", &format!("hrc-cli-cams-{}", std::process::id())])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(said), "{err}");
+        assert!(!out.exists(), "a refused run left {}", out.display());
+    }
+}
+
+#[test]
 fn up_into_a_folder_that_holds_a_recording_is_refused_and_writes_nothing() {
     let out = tmp("up-twice");
     std::fs::create_dir_all(&out).unwrap();

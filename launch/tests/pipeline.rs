@@ -781,46 +781,94 @@ fn killing_perception_makes_the_planner_cautious_until_the_track_returns() {
 }
 
 #[test]
-fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
+fn two_camera_processes_detect_each_cameras_frames_and_agree_with_hrc_sim() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let out = tmp("rendered");
-    let launch = root().join("launch/launch/rendered.toml");
-    let s = finish(start_launch(Some(&launch), &out, "rendered", 14.0));
+    let launch = root().join("launch/launch/two_cameras.toml");
+    let scenario = root().join("launch/scenarios/two_cameras.toml");
+    let s = finish(start_launch(Some(&launch), &out, "rendered", 16.0));
     let m = &s["metrics"];
     assert_eq!(m["limit_violations"], 0, "{s:#}");
+    // Each camera's detections numbered on their own topic: none lost.
     assert_eq!(s["sequence_gaps"], 0, "{s:#}");
-    for p in ["sim_robot", "perception", "planner", "robot_bridge"] {
+    for p in [
+        "sim_robot",
+        "camera0",
+        "camera1",
+        "perception",
+        "planner",
+        "robot_bridge",
+    ] {
         assert_eq!(s["restarts"][p], 0, "{s:#}");
     }
     // The robot never closed in on the hand at the flange (the hand may sweep into a robot at
     // rest: evasion is off since the body model).
     assert_eq!(m["flange"]["robot_caused"], 0, "{s:#}");
 
-    // Perception detected the marker in the cell's frames and kept up with them.
-    let log = std::fs::read_to_string(out.join("perception.log")).unwrap();
-    let line = log
-        .lines()
-        .find(|l| l.contains("camera path"))
-        .unwrap_or_else(|| panic!("no camera path report in {log}"));
-    let (frames, observations) = (
-        number_after(line, "frames: "),
-        number_after(line, "observations: "),
+    // Each camera process detected the marker in its own camera's frames and kept up.
+    let mut observations = 0;
+    for cam in ["camera0", "camera1"] {
+        let log = std::fs::read_to_string(out.join(format!("{cam}.log"))).unwrap();
+        let line = log
+            .lines()
+            .find(|l| l.contains("camera path"))
+            .unwrap_or_else(|| panic!("no camera path report in {log}"));
+        let (frames, seen) = (
+            number_after(line, "frames: "),
+            number_after(line, "observations: "),
+        );
+        let skipped = number_after(line, "skipped=");
+        eprintln!("{cam}: {line}");
+        assert!(frames > 300, "{line}");
+        assert!(seen > 100, "{line}");
+        assert!(skipped * 20 <= frames, "{cam} fell behind: {line}");
+        observations += seen;
+    }
+    let rec = Recording::load(&out.join("run.mcap")).unwrap();
+    for k in 0..2 {
+        assert!(
+            rec.markers.iter().filter(|m| m.rec.camera == k).count() > 100,
+            "camera {k}'s detections recorded"
+        );
+    }
+    // The estimates say both cameras saw the hand.
+    assert!(
+        rec.obstacles.iter().any(|o| o.rec.cameras == [0, 1]),
+        "no estimate fused both cameras"
     );
-    let skipped = number_after(line, "skipped=");
-    eprintln!("{line}");
-    assert!(frames > 250, "{line}");
-    assert!(observations > 100, "{line}");
-    assert!(skipped * 100 <= frames, "perception fell behind: {line}");
-    assert_eq!(number_after(line, "degenerate: "), 0, "{line}");
+
+    // Agreement with the lockstep simulation of the same scenario (same seeds, the same
+    // renderer and detector): the hand tracked as well, the robot as safe.
+    let o = hrc()
+        .args(["sim", "--json", "--scenario"])
+        .arg(&scenario)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let sim: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (up, lock) = (&m["tracking"]["hand"], &sim["tracking"]["hand"]);
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {v}"));
+    eprintln!("tracking: up {up} · sim {lock}");
+    assert!(f(lock, "coverage_pct") >= 99.0, "{lock}");
+    // The processes' estimates are older (real latency, two cores shared by two renderers and
+    // two detectors), so a little less is valid and the error a little larger.
+    assert!(
+        (f(up, "coverage_pct") - f(lock, "coverage_pct")).abs() < 4.0,
+        "coverage: up {up} vs sim {lock}"
+    );
+    assert!(
+        (f(up, "error_p95_m") - f(lock, "error_p95_m")).abs() < 0.01,
+        "p95: up {up} vs sim {lock}"
+    );
+    assert!(f(up, "longest_gap_s") < 0.5, "{up}");
+    assert_eq!(sim["flange"]["robot_caused"], 0);
+    assert_eq!(sim["limit_violations"], 0);
 
     // Camera frames in the recording, rate-limited (the launch file's default 2 a second), as
     // PNG of the camera's size, each with the calibration of the scenario's intrinsics.
     {
         use foxglove::Decode;
-        let sc = sim_robot::scenario::Scenario::load(
-            &root().join("launch/scenarios/rendered_camera.toml"),
-        )
-        .unwrap();
+        let sc = sim_robot::scenario::Scenario::load(&scenario).unwrap();
         let k = sc.cell.camera.intrinsics;
         let bytes = std::fs::read(out.join("run.mcap")).unwrap();
         let (mut images, mut calibrations) = (Vec::new(), 0);
@@ -844,7 +892,7 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
             }
         }
         assert!(
-            images.len() >= 10 && images.len() <= 2 * 14 + 2,
+            images.len() >= 10 && images.len() <= 2 * 16 + 2,
             "{} frames",
             images.len()
         );
@@ -861,7 +909,6 @@ fn rendered_frames_are_detected_by_the_perception_process_and_close_the_loop() {
     }
 
     // Every recorded marker is one of those detections, and the track follows the true hand.
-    let rec = Recording::load(&out.join("run.mcap")).unwrap();
     assert_eq!(rec.markers.len() as u64, observations);
     let mut err = Vec::new();
     for o in rec.obstacles.iter().filter(|o| o.rec.status == "valid") {

@@ -948,6 +948,26 @@ fn a_second_camera_overhead_tracks_what_the_side_camera_loses() {
         );
         assert!(cov(&two) >= cov(&one), "{stem}");
         assert!(gap(&two) <= gap(&one) + 1e-9, "{stem}");
+        // The error at the frame is the fusion's alone: below what the planner receives (the
+        // state extrapolated over the camera's latency), and smaller with two cameras.
+        let e = |v: &serde_json::Value, k: &str| v["tracking"]["hand"][k].as_f64().unwrap();
+        eprintln!(
+            "{stem}: at the frame p50 {:.4} → {:.4} m, p95 {:.4} → {:.4} m",
+            e(&one, "frame_error_p50_m"),
+            e(&two, "frame_error_p50_m"),
+            e(&one, "frame_error_p95_m"),
+            e(&two, "frame_error_p95_m")
+        );
+        for v in [&one, &two] {
+            assert!(
+                e(v, "frame_error_p95_m") < e(v, "error_p95_m"),
+                "{stem}: {v}"
+            );
+        }
+        assert!(
+            e(&two, "frame_error_p50_m") < e(&one, "frame_error_p50_m"),
+            "{stem}"
+        );
         assert_eq!(two["limit_violations"], 0);
     }
     // Under the forearm the overhead camera sees what the side one loses (92.8 → 98.9 %, the
@@ -978,4 +998,62 @@ fn a_second_camera_overhead_tracks_what_the_side_camera_loses() {
     let by = |c: u32| rec.markers.iter().filter(|m| m.rec.camera == c).count();
     assert!(by(0) > 100 && by(1) > 100, "{} and {}", by(0), by(1));
     let _ = std::fs::remove_file(&f);
+}
+
+#[test]
+fn an_added_overhead_camera_tracks_the_hand_the_arm_hides_from_the_side() {
+    let run = |extra: &[&str]| {
+        let o = hrc()
+            .args(["sim", "--json", "--scenario"])
+            .arg(suite_dir().join("18_reach_low_backward.toml"))
+            .args(extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        (o.status.success(), o.stdout, err)
+    };
+    let coverage = |out: &[u8]| {
+        let v: serde_json::Value = serde_json::from_slice(out).unwrap();
+        v["tracking"]["hand"]["coverage_pct"].as_f64().unwrap()
+    };
+    let (ok, one, err) = run(&[]);
+    assert!(ok, "{err}");
+    let overhead = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/overhead_camera.toml");
+    let (ok, two, err) = run(&["--add-camera", overhead.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let (c1, c2) = (coverage(&one), coverage(&two));
+    assert!(c1 < 70.0 && c2 > 95.0, "coverage {c1} → {c2}");
+    // A hand resting under the flange: the arm hides it from above, the person's body from the
+    // side camera; a third camera on the person's left sees it (34.8 → 97.5 % over 3 seeds).
+    let left = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/left_camera.toml");
+    let under = |extra: &[&Path]| {
+        let mut c = hrc();
+        c.args(["sim", "--json", "--scenario"])
+            .arg(suite_dir().join("27_rest_9cm_front_side.toml"));
+        for f in extra {
+            c.arg("--add-camera").arg(f);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        coverage(&o.stdout)
+    };
+    let (c2, c3) = (under(&[&overhead]), under(&[&overhead, &left]));
+    assert!(c2 < 60.0 && c3 > 90.0, "under the flange: {c2} → {c3}");
+    // A bad camera file is named, field and file.
+    let dir = std::env::temp_dir().join(format!("hrc_addcam_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("cam.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&overhead)
+            .unwrap()
+            .replace("drift_ppm = 50.0", "drift_ppm = 5000.0"),
+    )
+    .unwrap();
+    let (ok, _, err) = run(&["--add-camera", bad.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("--add-camera") && err.contains("drift_ppm"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).ok();
 }

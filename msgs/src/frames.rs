@@ -13,8 +13,19 @@ use iceoryx2::prelude::*;
 use crate::Header;
 use crate::ipc::{Ipc, IpcError, MAX_PUBLISHERS, MAX_SUBSCRIBERS, Svc, err};
 
-/// Topic name under the prefix.
-pub const FRAMES: &str = "camera/frames";
+/// Topic name under the prefix (camera 0's).
+pub const FRAMES: &str = CAMERA_FRAMES[0];
+/// Each camera's frame topic: `camera/frames` for camera 0, `camera/<k>/frames` for the others.
+pub const CAMERA_FRAMES: [&str; crate::topics::MAX_CAMERAS] = [
+    "camera/frames",
+    "camera/1/frames",
+    "camera/2/frames",
+    "camera/3/frames",
+    "camera/4/frames",
+    "camera/5/frames",
+    "camera/6/frames",
+    "camera/7/frames",
+];
 /// Largest frame: 1280 × 720 grey.
 pub const MAX_FRAME_BYTES: usize = 1280 * 720;
 /// Frames a subscriber keeps (the newest wins; older ones are counted as dropped).
@@ -36,13 +47,19 @@ pub struct FrameHeader {
 type Factory =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], FrameHeader>;
 
-fn service_name(ipc: &Ipc) -> String {
-    format!("{}/{FRAMES}", ipc.prefix())
+fn service_name(ipc: &Ipc, camera: usize) -> Result<String, IpcError> {
+    let topic = CAMERA_FRAMES.get(camera).ok_or_else(|| IpcError {
+        what: "frame topic".into(),
+        detail: format!(
+            "camera {camera}: at most {} cameras",
+            crate::topics::MAX_CAMERAS
+        ),
+    })?;
+    Ok(format!("{}/{topic}", ipc.prefix()))
 }
 
-fn service(ipc: &Ipc) -> Result<Factory, IpcError> {
-    let name = service_name(ipc);
-    let sn = ServiceName::new(&name).map_err(|e| err(format!("service name {name}"))(&e))?;
+fn service(ipc: &Ipc, name: &str) -> Result<Factory, IpcError> {
+    let sn = ServiceName::new(name).map_err(|e| err(format!("service name {name}"))(&e))?;
     ipc.node()
         .service_builder(&sn)
         .publish_subscribe::<[u8]>()
@@ -65,16 +82,22 @@ pub struct FramePub {
 }
 
 impl FramePub {
-    /// A frame publisher.
+    /// A frame publisher of camera 0.
     pub fn new(ipc: &Ipc) -> Result<Self, IpcError> {
-        let publisher = service(ipc)?
+        Self::for_camera(ipc, 0)
+    }
+
+    /// A frame publisher of camera `camera` (its own topic, [`CAMERA_FRAMES`]).
+    pub fn for_camera(ipc: &Ipc, camera: usize) -> Result<Self, IpcError> {
+        let name = service_name(ipc, camera)?;
+        let publisher = service(ipc, &name)?
             .publisher_builder()
             .initial_max_slice_len(MAX_FRAME_BYTES)
             .max_loaned_samples(1)
             .create()
             .map_err(|e| err("frame publisher")(&e))?;
         let notifier = ipc
-            .event_service(&service_name(ipc))?
+            .event_service(&name)?
             .notifier_builder()
             .create()
             .map_err(|e| err("frame notifier")(&e))?;
@@ -127,15 +150,21 @@ pub struct FrameSub {
 }
 
 impl FrameSub {
-    /// A frame subscriber with its wake-up listener.
+    /// A frame subscriber of camera 0 with its wake-up listener.
     pub fn new(ipc: &Ipc) -> Result<Self, IpcError> {
-        let subscriber = service(ipc)?
+        Self::for_camera(ipc, 0)
+    }
+
+    /// A frame subscriber of camera `camera` with its wake-up listener.
+    pub fn for_camera(ipc: &Ipc, camera: usize) -> Result<Self, IpcError> {
+        let name = service_name(ipc, camera)?;
+        let subscriber = service(ipc, &name)?
             .subscriber_builder()
             .buffer_size(FRAME_BUFFER)
             .create()
             .map_err(|e| err("frame subscriber")(&e))?;
         let listener = ipc
-            .event_service(&service_name(ipc))?
+            .event_service(&name)?
             .listener_builder()
             .create()
             .map_err(|e| err("frame listener")(&e))?;
@@ -226,5 +255,18 @@ mod tests {
         };
         assert!(tx.send(huge, &vec![0; 4_000_000]).is_err());
         assert!(rx.latest(&mut got, &mut skipped).unwrap().is_none());
+        // Camera 1 has its own topic: its frames never reach camera 0's readers.
+        let mut tx1 = FramePub::for_camera(&ipc, 1).unwrap();
+        let rx1 = FrameSub::for_camera(&ipc, 1).unwrap();
+        let hd = FrameHeader {
+            width: w,
+            height: h,
+            ..Default::default()
+        };
+        tx1.send(hd, &px).unwrap();
+        assert!(rx.latest(&mut got, &mut skipped).unwrap().is_none());
+        assert!(rx1.latest(&mut got, &mut skipped).unwrap().is_some());
+        let e = FrameSub::for_camera(&ipc, crate::topics::MAX_CAMERAS).unwrap_err();
+        assert!(e.to_string().contains("at most 8 cameras"), "{e}");
     }
 }

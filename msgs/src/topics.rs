@@ -48,8 +48,28 @@ impl<T> Topic<T> {
     }
 }
 
-/// Camera → perception (event driven).
-pub const MARKERS: Topic<MarkerObservation> = Topic::new("camera/markers", true);
+/// Most cameras of a cell (camera 0 and up to seven more).
+pub const MAX_CAMERAS: usize = 8;
+
+/// Camera k → perception (event driven): each camera publishes on its own topic,
+/// `camera/markers` for camera 0 (the cell's `[camera]`), `camera/<k>/markers` for the others.
+pub const CAMERA_MARKERS: [Topic<MarkerObservation>; MAX_CAMERAS] = [
+    Topic::new("camera/markers", true),
+    Topic::new("camera/1/markers", true),
+    Topic::new("camera/2/markers", true),
+    Topic::new("camera/3/markers", true),
+    Topic::new("camera/4/markers", true),
+    Topic::new("camera/5/markers", true),
+    Topic::new("camera/6/markers", true),
+    Topic::new("camera/7/markers", true),
+];
+/// Camera 0 → perception (event driven).
+pub const MARKERS: Topic<MarkerObservation> = CAMERA_MARKERS[0];
+
+/// Camera `k`'s marker topic (`None` beyond [`MAX_CAMERAS`]).
+pub fn markers(k: usize) -> Option<Topic<MarkerObservation>> {
+    CAMERA_MARKERS.get(k).copied()
+}
 /// Perception → planner, bridge (event driven).
 pub const OBSTACLE: Topic<ObstacleEstimate> = Topic::new("perception/obstacle", true);
 /// Planner → bridge (the bridge reads it in its 1 kHz loop).

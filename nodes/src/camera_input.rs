@@ -7,12 +7,15 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
 use msgs::clock::{now_ns, ns_to_s};
-use msgs::ipc::Pub;
+use msgs::frames::FrameSub;
+use msgs::ipc::{Ipc, Pub, Svc};
 use msgs::{Header, MarkerObservation, Stage};
 use serde::Deserialize;
-use vision::{Frame, Intrinsics, TagDetector};
+use vision::{Frame, FrameSource, Intrinsics, TagDetector};
 
 use crate::cell::CameraCalibration;
 
@@ -88,6 +91,8 @@ pub struct Detection {
     /// The tag ids to look for (the cell's markers; the hand's first).
     ids: Vec<u32>,
     found: Vec<(u32, vision::TagObservation)>,
+    /// Which camera of the cell this is.
+    camera: u32,
     /// The frame being processed (reused).
     pub frame: Frame,
     /// Statistics.
@@ -95,10 +100,11 @@ pub struct Detection {
 }
 
 impl Detection {
-    /// A detector for the cell's camera looking for the tags `ids` (the cell's markers),
-    /// publishing on `markers`.
+    /// A detector for camera `index` of the cell (calibrated by `camera`) looking for the tags
+    /// `ids` (the cell's markers), publishing on `markers` (that camera's topic).
     pub fn new(
         camera: &CameraCalibration,
+        index: usize,
         ids: &[u32],
         markers: Pub<MarkerObservation>,
     ) -> Result<Self> {
@@ -108,6 +114,7 @@ impl Detection {
             markers,
             ids: ids.to_vec(),
             found: Vec::with_capacity(ids.len()),
+            camera: index as u32,
             frame: Frame::default(),
             stats: Stats::default(),
         })
@@ -140,7 +147,7 @@ impl Detection {
                 header: h,
                 position_cam: obs.pose.translation.into(),
                 marker_id: *id,
-                camera: 0,
+                camera: self.camera,
             };
             msg.header.seq = self.markers.send(msg)?;
             out.push(msg);
@@ -172,4 +179,127 @@ impl Detection {
 /// Seconds of the capture stamp (NaN if missing).
 pub fn capture_s(h: &Header) -> f64 {
     h.at(Stage::Capture).map_or(f64::NAN, ns_to_s)
+}
+
+/// What a frame loop hands its owner: a frame's observations (the hand's first when found)
+/// with their reception time, or a wake-up without a frame (`None`: the owner's timer).
+pub type OnFrame<'a> = dyn FnMut(Option<(&[MarkerObservation], u64)>) -> Result<()> + 'a;
+
+/// Detect in the frames of camera `camera`'s topic (the simulated cell's rendered camera)
+/// until a termination signal arrives; `waitset` may hold the owner's timer as well.
+pub fn run_topic(
+    ipc: &Ipc,
+    camera: usize,
+    det: &mut Detection,
+    waitset: &WaitSet<Svc>,
+    each: &mut OnFrame<'_>,
+) -> Result<WaitSetRunResult> {
+    let frames = FrameSub::for_camera(ipc, camera)?;
+    let on_frame = waitset
+        .attach_notification(frames.listener())
+        .context("attaching the frame listener")?;
+    let r = crate::common::drive(waitset, &on_frame, |woke| {
+        if woke {
+            frames.clear_events();
+        }
+        if let Some(fh) = frames.latest(&mut det.frame.data, &mut det.stats.skipped)? {
+            let rx = now_ns();
+            det.frame.width = fh.width;
+            det.frame.height = fh.height;
+            let obs = det.process(&fh.header)?;
+            each(Some((&obs, rx)))?;
+        }
+        each(None)?;
+        Ok(true)
+    })?;
+    det.report();
+    Ok(r)
+}
+
+/// Detect in the frames of a recorded directory (played at its stamps) or a live V4L2 camera
+/// until the source ends or a termination signal arrives. Each frame's capture stamp is its
+/// exposure on this host's clock (a recorded frame: when it is played).
+pub fn run_source(
+    ipc: &Ipc,
+    input: Input,
+    cfg: &CameraInputConfig,
+    det: &mut Detection,
+    each: &mut OnFrame<'_>,
+) -> Result<()> {
+    let mut src = open_source(input, cfg, det.intrinsics())?;
+    let paced = input == Input::Directory;
+    let (mut first, start) = (None::<u64>, now_ns());
+    while ipc.wait(std::time::Duration::ZERO) {
+        match src.next_frame(&mut det.frame) {
+            Ok(true) => {}
+            Ok(false) => {
+                tracing::info!("the recorded frames are done");
+                break;
+            }
+            Err(e) if e.is_skippable() => {
+                tracing::warn!("skipped: {e}");
+                det.undecodable();
+                continue;
+            }
+            Err(e) => return Err(e).context("camera"),
+        }
+        let mut h = Header::new(det.frame.seq);
+        if paced {
+            // Recorded frames keep their spacing; their stamps are another clock's.
+            let f0 = *first.get_or_insert(det.frame.capture_ns);
+            let due = start + det.frame.capture_ns.saturating_sub(f0);
+            if !crate::common::sleep_until(ipc, due, || false) {
+                break;
+            }
+            h.stamp(Stage::Capture, now_ns());
+        } else {
+            h.stamp(Stage::Capture, det.frame.capture_ns);
+        }
+        let rx = now_ns();
+        h.stamp(Stage::CameraOut, rx);
+        let obs = det.process(&h)?;
+        each(Some((&obs, rx)))?;
+        each(None)?;
+    }
+    det.report();
+    Ok(())
+}
+
+fn open_source(
+    input: Input,
+    cam: &CameraInputConfig,
+    intrinsics: &vision::Intrinsics,
+) -> Result<Box<dyn FrameSource>> {
+    match input {
+        Input::Directory => {
+            let dir = cam
+                .directory
+                .as_ref()
+                .context("input = \"directory\" needs camera.directory")?;
+            Ok(Box::new(vision::DirectorySource::open(
+                dir,
+                cam.fps.unwrap_or(30.0),
+            )?))
+        }
+        #[cfg(feature = "v4l")]
+        Input::V4l => {
+            let c = vision::v4l::V4lConfig {
+                device: cam.device.clone().unwrap_or_else(|| "/dev/video0".into()),
+                fps: cam.fps.unwrap_or(30.0).round() as u32,
+                latency_s: cam.latency_s.unwrap_or(0.03),
+            };
+            Ok(Box::new(vision::v4l::V4lSource::open(
+                &c,
+                intrinsics.width,
+                intrinsics.height,
+                now_ns,
+            )?))
+        }
+        #[cfg(not(feature = "v4l"))]
+        Input::V4l => {
+            let _ = (intrinsics, &cam.device, cam.latency_s);
+            anyhow::bail!("input = \"v4l\": this hrc was built without the `v4l` feature")
+        }
+        _ => anyhow::bail!("input {input:?} is not a frame source"),
+    }
 }

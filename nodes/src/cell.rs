@@ -7,6 +7,7 @@
 //! | `[planner]` | the planner's parameters | [`planner::PlannerConfig`] |
 //! | `[perception]` | the tracker, and the camera's pose in the base frame (`extrinsics`) | [`perception::TrackerConfig`] |
 //! | `[camera]` | the camera's calibration and its marker (the frame path) | [`CameraCalibration`] |
+//! | `[[cameras]]` | cameras 1, 2, …'s calibration, in the order of `[perception] cameras` (each absent one is `[camera]`'s) | [`CameraCalibration`] |
 //! | `[robot]` | the tool on the flange | [`RobotCell`] |
 //! | `[workspace]` | the one box the commanded flange stays in (planner and bridge) | [`panda::Workspace`] |
 //! | `[operator]` | where the person stands, and the body inferred around the hand's marker | [`body::infer::Operator`] |
@@ -47,6 +48,10 @@ pub struct CellConfig {
     /// The camera's intrinsics and marker.
     #[serde(default)]
     pub camera: CameraCalibration,
+    /// `[[cameras]]`: the calibration of cameras 1, 2, … (intrinsics and marker), in the
+    /// order of `[perception] cameras`; a camera without an entry has `[camera]`'s.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<CameraCalibration>,
     /// The robot's tool.
     #[serde(default)]
     pub robot: RobotCell,
@@ -255,6 +260,31 @@ impl CellConfig {
             anyhow::anyhow!("{}", e.to_string().replace("field `", "field `perception."))
         })?;
         self.camera.validate().map_err(anyhow::Error::msg)?;
+        for (k, c) in self.cameras.iter().enumerate() {
+            c.validate().map_err(|e| {
+                anyhow::anyhow!("{}", e.replacen("camera.", &format!("cameras[{k}]."), 1))
+            })?;
+            if c.detector.tag_id != self.camera.detector.tag_id
+                || c.detector.family != self.camera.detector.family
+            {
+                anyhow::bail!(
+                    "cameras[{k}].detector: camera {} looks for tag {} of {}, camera 0 for tag {} \
+                     of {}: every camera looks for the same marker",
+                    k + 1,
+                    c.detector.tag_id,
+                    c.detector.family,
+                    self.camera.detector.tag_id,
+                    self.camera.detector.family
+                );
+            }
+        }
+        if self.cameras.len() > self.perception.cameras.len() {
+            anyhow::bail!(
+                "cameras: {} calibrated, but [perception] cameras places {} besides camera 0",
+                self.cameras.len(),
+                self.perception.cameras.len()
+            );
+        }
         self.robot.validate().map_err(anyhow::Error::msg)?;
         self.operator.validate().map_err(anyhow::Error::msg)?;
         perception::person::validate_markers(&self.markers).map_err(|e| {
@@ -273,6 +303,21 @@ impl CellConfig {
             &self.markers,
             self.operator.infer_body.then_some(self.operator),
         )?)
+    }
+
+    /// How many cameras the cell has (camera 0 and `[perception] cameras`).
+    pub fn camera_count(&self) -> usize {
+        1 + self.perception.cameras.len()
+    }
+
+    /// Camera `k`'s calibration: `[camera]` for camera 0, `[[cameras]]`' entry k − 1 for the
+    /// others (`[camera]`'s without one); `None` beyond [`Self::camera_count`].
+    pub fn calibration(&self, k: usize) -> Option<&CameraCalibration> {
+        match k {
+            0 => Some(&self.camera),
+            k if k < self.camera_count() => Some(self.cameras.get(k - 1).unwrap_or(&self.camera)),
+            _ => None,
+        }
     }
 
     /// Nominal task time: passes × pass time (s).
@@ -325,6 +370,54 @@ mod tests {
             let e = format!("{:#}", CellConfig::parse(&text, "t").unwrap_err());
             assert!(e.contains(field), "`{e}` does not name {field}");
         }
+    }
+
+    #[test]
+    fn each_camera_has_its_calibration_and_a_surplus_or_another_marker_is_refused() {
+        // The wire's camera topics cover every camera the tracker fuses.
+        assert_eq!(msgs::topics::MAX_CAMERAS, perception::tracker::MAX_CAMERAS);
+        let one = CellConfig::load(None).unwrap();
+        assert_eq!(one.camera_count(), 1);
+        assert!(one.calibration(1).is_none());
+        let mut two = one.clone();
+        let cam1 = perception::CameraModel {
+            extrinsics: perception::Extrinsics {
+                translation_m: [0.5, 0.0, 2.0],
+                rpy_rad: [std::f64::consts::PI, 0.0, 0.0],
+            },
+            measurement_sigma_m: [0.003, 0.003, 0.006],
+        };
+        two.perception.cameras = vec![cam1; 2];
+        two.validate().unwrap();
+        // Without [[cameras]], cameras 1 and 2 are calibrated as camera 0.
+        assert_eq!(two.camera_count(), 3);
+        assert_eq!(two.calibration(2), Some(&two.camera));
+        let mut wide = two.camera.clone();
+        wide.intrinsics.fx = 457.0;
+        wide.intrinsics.fy = 457.0;
+        two.cameras = vec![wide.clone()];
+        two.validate().unwrap();
+        assert_eq!(two.calibration(1), Some(&wide));
+        assert_eq!(two.calibration(2), Some(&two.camera));
+        assert!(two.calibration(3).is_none());
+        // Round trip through the cell file the run folder keeps.
+        let back = CellConfig::parse(&toml::to_string(&two).unwrap(), "t").unwrap();
+        assert_eq!(back, two);
+        let mut bad = two.clone();
+        bad.cameras = vec![wide.clone(); 3];
+        let e = format!("{:#}", bad.validate().unwrap_err());
+        assert!(e.contains("cameras: 3 calibrated"), "{e}");
+        let mut bad = two.clone();
+        bad.cameras[0].detector.tag_id = 5;
+        let e = format!("{:#}", bad.validate().unwrap_err());
+        assert!(
+            e.contains("cameras[0].detector") && e.contains("same marker"),
+            "{e}"
+        );
+        let mut bad = two;
+        bad.cameras[0].intrinsics.fx = -1.0;
+        let e = format!("{:#}", bad.validate().unwrap_err());
+        assert!(e.contains("cameras[0].intrinsics"), "{e}");
     }
 
     #[test]

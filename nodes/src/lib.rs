@@ -6,7 +6,8 @@
 //!   planner stage with its controllers, and the bridge stage (bridge cycle, independent limit
 //!   check, backend write, recovery). The lockstep simulation (`hrc sim`) steps the very same
 //!   objects by direct calls; only sources and sinks differ.
-//! * The processes: [`perception`], [`planner`] and [`robot_bridge`] (with its [`backends`]).
+//! * The processes: [`camera`] (one per device), [`perception`], [`planner`] and
+//!   [`robot_bridge`] (with its [`backends`]).
 //! * [`cell`]: the cell configuration they run with (task, planner, perception, camera, robot,
 //!   workspace) — no simulated person, no seed, no run limits.
 //! * [`wire`]: stage types to and from their `msgs` payloads; [`common`]: what every process
@@ -19,6 +20,7 @@
 #![forbid(unsafe_code)]
 
 pub mod backends;
+pub mod camera;
 pub mod camera_input;
 pub mod cell;
 pub mod common;

@@ -1,5 +1,7 @@
-//! `hrc node perception`: camera in, obstacle estimates out (`docs/design.md` §4). The camera is either
-//! marker observations (`camera/markers`, the simulated cell's noise-model camera) or frames —
+//! `hrc node perception`: cameras in, obstacle estimates out (`docs/design.md` §4). The cameras are
+//! either marker observations, each camera's on its own topic (`camera/markers`,
+//! `camera/<k>/markers`: the simulated cell's noise-model cameras, or one `hrc node camera`
+//! per device, [`crate::camera`]), or camera 0's frames —
 //! the simulated cell's rendered `camera/frames`, a directory of recorded frames, a live V4L2
 //! camera — in which this process detects the AprilTag itself with the cell's camera
 //! calibration ([`crate::camera_input`]). Event driven:
@@ -13,13 +15,11 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
 use msgs::clock::{now_ns, now_s, ns_to_s};
-use msgs::frames::FrameSub;
 use msgs::ipc::{Ipc, Pub, Svc};
 use msgs::{Header, ObstacleEstimate, Stage, topics};
 use nalgebra::Vector3;
 use perception::{MarkerObservation, PersonTracker};
 use serde::Deserialize;
-use vision::FrameSource;
 
 use crate::camera_input::{CameraInputConfig, Detection, Input, capture_s};
 use crate::common::Common;
@@ -163,23 +163,32 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
         .context("attaching the interval")?;
     match input {
         Input::Markers => {
-            let markers = ipc.subscriber(topics::MARKERS, 64, true)?;
-            let on_marker = waitset
-                .attach_notification(markers.listener().context("marker listener")?)
-                .context("attaching the marker listener")?;
-            let r = crate::common::drive(&waitset, &on_marker, |woke| {
-                if woke {
-                    markers.clear_events();
-                }
+            // Each camera on its own topic (camera 0's `camera/markers`, then `camera/<k>/…`).
+            let subs = (0..cell.camera_count())
+                .map(|k| ipc.subscriber(topics::markers(k).expect("validated count"), 64, true))
+                .collect::<Result<Vec<_>, _>>()?;
+            let guards = subs
+                .iter()
+                .map(|m| {
+                    waitset
+                        .attach_notification(m.listener().context("marker listener")?)
+                        .context("attaching a marker listener")
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let r = crate::common::drive(&waitset, &guards[0], |_| {
                 // Every marker of a frame arrives together: feed them all, then publish one
-                // estimate, stamped by the hand's observation when it is among them.
+                // estimate, stamped by the hand's observation when it is among them (the
+                // newest camera's frame when several are).
                 let mut cause: Option<(msgs::MarkerObservation, u64)> = None;
-                while let Some(m) = markers.receive()? {
-                    let rx = now_ns();
-                    track.feed(&m, rx);
-                    let hand = m.marker_id == hand_id;
-                    if cause.is_none_or(|(c, _)| hand || c.marker_id != hand_id) {
-                        cause = Some((m, rx));
+                for markers in &subs {
+                    markers.clear_events();
+                    while let Some(m) = markers.receive()? {
+                        let rx = now_ns();
+                        track.feed(&m, rx);
+                        let hand = m.marker_id == hand_id;
+                        if cause.is_none_or(|(c, _)| hand || c.marker_id != hand_id) {
+                            cause = Some((m, rx));
+                        }
                     }
                 }
                 if let Some((m, rx)) = cause {
@@ -190,107 +199,22 @@ pub fn run(common: &Common, input: Option<Input>) -> Result<()> {
             })?;
             tracing::info!(?r, "perception stopped");
         }
-        Input::Frames => {
-            let mut det = Detection::new(&cell.camera, &ids, ipc.publisher(topics::MARKERS)?)?;
-            let frames = FrameSub::new(&ipc)?;
-            let on_frame = waitset
-                .attach_notification(frames.listener())
-                .context("attaching the frame listener")?;
-            let r = crate::common::drive(&waitset, &on_frame, |woke| {
-                if woke {
-                    frames.clear_events();
-                }
-                if let Some(fh) = frames.latest(&mut det.frame.data, &mut det.stats.skipped)? {
-                    let rx = now_ns();
-                    det.frame.width = fh.width;
-                    det.frame.height = fh.height;
-                    track.observe_frame(&det.process(&fh.header)?, rx)?;
-                }
-                track.tick()?;
-                Ok(true)
-            })?;
-            det.report();
-            tracing::info!(?r, "perception stopped");
-        }
-        Input::Directory | Input::V4l => {
-            let mut det = Detection::new(&cell.camera, &ids, ipc.publisher(topics::MARKERS)?)?;
-            let mut src = open_source(input, &cfg.camera, det.intrinsics())?;
-            let paced = input == Input::Directory;
-            let (mut first, start) = (None::<u64>, now_ns());
-            while ipc.wait(Duration::ZERO) {
-                match src.next_frame(&mut det.frame) {
-                    Ok(true) => {}
-                    Ok(false) => {
-                        tracing::info!("the recorded frames are done");
-                        break;
-                    }
-                    Err(e) if e.is_skippable() => {
-                        tracing::warn!("skipped: {e}");
-                        det.undecodable();
-                        continue;
-                    }
-                    Err(e) => return Err(e).context("camera"),
-                }
-                let mut h = Header::new(det.frame.seq);
-                if paced {
-                    // Recorded frames keep their spacing; their stamps are another clock's.
-                    let f0 = *first.get_or_insert(det.frame.capture_ns);
-                    let due = start + det.frame.capture_ns.saturating_sub(f0);
-                    if !crate::common::sleep_until(&ipc, due, || false) {
-                        break;
-                    }
-                    h.stamp(Stage::Capture, now_ns());
-                } else {
-                    h.stamp(Stage::Capture, det.frame.capture_ns);
-                }
-                let rx = now_ns();
-                h.stamp(Stage::CameraOut, rx);
-                track.observe_frame(&det.process(&h)?, rx)?;
-                track.tick()?;
+        Input::Frames | Input::Directory | Input::V4l => {
+            // Camera 0's frames detected here (one camera; several run a camera process each).
+            let mut det = Detection::new(&cell.camera, 0, &ids, ipc.publisher(topics::MARKERS)?)?;
+            let mut each = |f: Option<(&[msgs::MarkerObservation], u64)>| match f {
+                Some((obs, rx)) => track.observe_frame(obs, rx),
+                None => track.tick(),
+            };
+            if input == Input::Frames {
+                let r = crate::camera_input::run_topic(&ipc, 0, &mut det, &waitset, &mut each)?;
+                tracing::info!(?r, "perception stopped");
+            } else {
+                crate::camera_input::run_source(&ipc, input, &cfg.camera, &mut det, &mut each)?;
+                tracing::info!("perception stopped");
             }
-            det.report();
-            tracing::info!("perception stopped");
         }
     }
     tracing::info!(counters = ?track.tracker.counters(), "tracker");
     Ok(())
-}
-
-fn open_source(
-    input: Input,
-    cam: &CameraInputConfig,
-    intrinsics: &vision::Intrinsics,
-) -> Result<Box<dyn FrameSource>> {
-    match input {
-        Input::Directory => {
-            let dir = cam
-                .directory
-                .as_ref()
-                .context("input = \"directory\" needs camera.directory")?;
-            Ok(Box::new(vision::DirectorySource::open(
-                dir,
-                cam.fps.unwrap_or(30.0),
-            )?))
-        }
-        #[cfg(feature = "v4l")]
-        Input::V4l => {
-            let c = vision::v4l::V4lConfig {
-                device: cam.device.clone().unwrap_or_else(|| "/dev/video0".into()),
-                fps: cam.fps.unwrap_or(30.0).round() as u32,
-                latency_s: cam.latency_s.unwrap_or(0.03),
-            };
-            Ok(Box::new(vision::v4l::V4lSource::open(
-                &c,
-                intrinsics.width,
-                intrinsics.height,
-                now_ns,
-            )?))
-        }
-        #[cfg(not(feature = "v4l"))]
-        Input::V4l => {
-            let _ = (intrinsics, &cam.device, cam.latency_s);
-            anyhow::bail!("input = \"v4l\": this hrc was built without the `v4l` feature")
-        }
-        _ => unreachable!("not a frame source"),
-    }
 }

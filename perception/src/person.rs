@@ -133,6 +133,14 @@ impl PersonTracker {
         c
     }
 
+    /// Marker `marker_id`'s filter at its newest frame ([`Tracker::filtered`]).
+    pub fn filtered(&self, marker_id: u32) -> Option<(f64, nalgebra::Vector3<f64>)> {
+        self.tracks
+            .iter()
+            .find(|(id, _, _)| *id == marker_id)
+            .and_then(|(_, _, t)| t.filtered())
+    }
+
     /// Feed the observation of marker `marker_id`; `now` is its delivery time.
     pub fn observe(
         &mut self,

@@ -774,6 +774,15 @@ impl Tracker {
             .fold(0u8, |m, c| m | (1 << c))
     }
 
+    /// The filter's own time and position: the state after the newest accepted frame (its
+    /// capture time), before any prediction to a query time; `None` without a track. What the
+    /// cameras' fusion alone achieves, without the latency compensation's extrapolation.
+    pub fn filtered(&self) -> Option<(f64, Vector3<f64>)> {
+        self.filter
+            .as_ref()
+            .map(|f| (f.t(), each!(f, k => k.position())))
+    }
+
     /// The estimate at `now` with its predictions (the filter itself is not changed).
     pub fn estimate(&mut self, now: f64) -> Result<ObstacleEstimate, InputError> {
         self.check_now(now)?;
@@ -840,5 +849,35 @@ mod tests {
         // The workspace centre is straight ahead of the camera.
         let p = iso.inverse_transform_point(&Vector3::new(0.55, 0.0, 0.25).into());
         assert!((p.coords - Vector3::new(0.0, 0.0, to_target.norm())).norm() < 1e-9);
+    }
+
+    #[test]
+    fn the_filtered_state_is_at_the_newest_frame_not_at_the_query_time() {
+        let mut t = Tracker::new(TrackerConfig::default()).unwrap();
+        assert!(t.filtered().is_none());
+        let cam = Extrinsics::default().isometry();
+        // A hand moving at 1 m/s along x, seen every 33 ms, each frame delivered 40 ms late.
+        for k in 0..10 {
+            let tc = k as f64 / 30.0;
+            let p = Vector3::new(0.4 + tc, 0.0, 0.3);
+            let obs = MarkerObservation {
+                capture_time: tc,
+                position_cam: cam.inverse_transform_point(&p.into()).coords,
+                camera: 0,
+            };
+            t.observe(&obs, tc + 0.04).unwrap();
+        }
+        let last = 9.0 / 30.0;
+        let (tf, at) = t.filtered().unwrap();
+        assert_eq!(tf, last);
+        assert!(
+            (at - Vector3::new(0.4 + last, 0.0, 0.3)).norm() < 0.01,
+            "{at}"
+        );
+        // The estimate at the query time is extrapolated beyond it; the filter is unchanged.
+        let now = last + 0.07;
+        let e = t.estimate(now).unwrap();
+        assert!(e.mean.x - at.x > 0.05, "{} vs {}", e.mean.x, at.x);
+        assert_eq!(t.filtered().unwrap(), (tf, at));
     }
 }

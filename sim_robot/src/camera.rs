@@ -69,6 +69,11 @@ pub struct CameraConfig {
     pub tag: TagMotion,
     /// Hide a marker whose line of sight passes through the robot or the person.
     pub line_of_sight: bool,
+    /// Hide a marker worn on the person that faces away from the camera by more than this
+    /// (deg, between its outward normal and the line to the camera; a flat tag's detector
+    /// limit is about 75°): 180, the default, keeps every marker that the line of sight lets
+    /// through (the rendered camera's detector judges its own tilt).
+    pub max_view_angle_deg: f64,
     /// When its first frame is exposed (s after the scenario's start): cameras are not
     /// synchronised.
     pub clock_offset_s: f64,
@@ -97,6 +102,7 @@ impl Default for CameraConfig {
             render: tag_render::RenderConfig::default(),
             tag: TagMotion::default(),
             line_of_sight: true,
+            max_view_angle_deg: 180.0,
             clock_offset_s: 0.0,
             drift_ppm: 0.0,
         }
@@ -108,7 +114,13 @@ impl CameraConfig {
     pub fn validate(&self) -> Result<(), String> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let prob = |v: f64| (0.0..=1.0).contains(&v);
-        let checks: [(&str, bool); 13] = [
+        let checks: [(&str, bool); 14] = [
+            (
+                "sim_camera.max_view_angle_deg",
+                self.max_view_angle_deg.is_finite()
+                    && self.max_view_angle_deg > 0.0
+                    && self.max_view_angle_deg <= 180.0,
+            ),
             (
                 "sim_camera.clock_offset_s",
                 self.clock_offset_s.is_finite() && (0.0..=1.0).contains(&self.clock_offset_s),
@@ -181,6 +193,8 @@ pub struct CameraCounters {
     pub occluded: u64,
     /// Hidden behind the robot or the person (line of sight).
     pub hidden: u64,
+    /// Facing away from the camera beyond `max_view_angle_deg`.
+    pub facing_away: u64,
     /// Observations with a large error.
     pub large_errors: u64,
     /// Rendered frames the detector rejected.
@@ -216,6 +230,9 @@ pub struct View {
     pub markers: Vec<(u32, Vector3<f64>)>,
     /// The robot's and the person's capsules.
     pub occluders: Vec<Occluder>,
+    /// The outward normals of the markers worn on the person (id, unit vector): a marker on
+    /// the body's surface faces away from the trunk's axis.
+    pub normals: Vec<(u32, Vector3<f64>)>,
 }
 
 impl View {
@@ -224,6 +241,7 @@ impl View {
         Self {
             markers: p.map(|p| (0, p)).into_iter().collect(),
             occluders: Vec::new(),
+            normals: Vec::new(),
         }
     }
 
@@ -266,6 +284,10 @@ pub struct SimCamera {
     tan_h: f64,
     tan_v: f64,
     rendered: Option<Box<RenderedCamera>>,
+    /// Set while [`SimCamera::expose_for_drawing`] runs: a marker that passes the dropout and
+    /// line-of-sight checks is kept in `to_draw` (camera frame) instead of being measured.
+    drawing: bool,
+    to_draw: Option<Vector3<f64>>,
 }
 
 impl SimCamera {
@@ -281,6 +303,8 @@ impl SimCamera {
             tan_h: (cfg.fov_h_deg.to_radians() / 2.0).tan(),
             tan_v: (cfg.fov_v_deg.to_radians() / 2.0).tan(),
             rendered: None,
+            drawing: false,
+            to_draw: None,
             cfg,
         }
     }
@@ -356,21 +380,42 @@ impl SimCamera {
         })
     }
 
+    /// Whether a marker at `p` with outward normal `n` faces away from the camera by more than
+    /// `max_view_angle_deg`.
+    pub fn faces_away(&self, p: &Vector3<f64>, n: &Vector3<f64>) -> bool {
+        if self.cfg.max_view_angle_deg >= 180.0 {
+            return false;
+        }
+        let to_cam = Vector3::from(self.cfg.extrinsics.translation_m) - p;
+        let Some(dir) = to_cam.try_normalize(1e-9) else {
+            return false;
+        };
+        n.dot(&dir) < self.cfg.max_view_angle_deg.to_radians().cos()
+    }
+
     fn expose(&mut self, t: f64, view: &View) {
         self.counters.frames += 1;
         if view.markers.is_empty() {
             // The first channel's dropout process runs whether or not a hand is there.
             let k = self.channel(0);
-            self.expose_marker(t, k, None, &[]);
+            self.expose_marker(t, k, None, &[], None);
             return;
         }
         for &(id, p) in &view.markers {
             let k = self.channel(id);
-            self.expose_marker(t, k, Some(p), &view.occluders);
+            let normal = view.normals.iter().find(|(n, _)| *n == id).map(|(_, v)| *v);
+            self.expose_marker(t, k, Some(p), &view.occluders, normal);
         }
     }
 
-    fn expose_marker(&mut self, t: f64, k: usize, at: Option<Vector3<f64>>, occ: &[Occluder]) {
+    fn expose_marker(
+        &mut self,
+        t: f64,
+        k: usize,
+        at: Option<Vector3<f64>>,
+        occ: &[Occluder],
+        normal: Option<Vector3<f64>>,
+    ) {
         let ch = &mut self.channels[k];
         let id = ch.id;
         // The occlusion process runs whether or not a marker is there.
@@ -406,7 +451,19 @@ impl SimCamera {
             self.counters.hidden += 1;
             return;
         }
+        if let Some(n) = normal
+            && self.faces_away(&p_base, &n)
+        {
+            self.counters.facing_away += 1;
+            return;
+        }
         let iso = self.cfg.extrinsics.isometry();
+        if self.drawing {
+            // Drawn by whoever renders this camera's frames; the image decides the rest.
+            let p_cam = iso.inverse_transform_point(&p_base.into()).coords;
+            self.to_draw.get_or_insert(p_cam);
+            return;
+        }
         if let Some(r) = self.rendered.as_mut() {
             // The image decides: out of view, too small or too tilted is simply not detected.
             let p_cam = iso.inverse_transform_point(&p_base.into()).coords;
@@ -443,13 +500,36 @@ impl SimCamera {
         });
     }
 
+    /// Frame `k`'s exposure time on this camera's clock (offset and drift).
+    fn exposure(&self, k: u64) -> f64 {
+        self.cfg.clock_offset_s + k as f64 / self.cfg.fps * (1.0 + self.cfg.drift_ppm * 1e-6)
+    }
+
+    /// The next frame's exposure time (s, scenario time).
+    pub fn next_exposure(&self) -> f64 {
+        self.exposure(self.next_frame)
+    }
+
+    /// For a camera whose frames are rendered elsewhere (the simulated cell's frame threads):
+    /// expose the next frame with `view` in front of the camera — its time, and where the
+    /// hand's marker is to be drawn (camera frame), `None` when the occlusion process or the
+    /// line of sight hides it. The same random streams as [`Self::poll`]'s.
+    pub fn expose_for_drawing(&mut self, view: &View) -> (f64, Option<Vector3<f64>>) {
+        let t = self.next_exposure();
+        self.next_frame += 1;
+        self.drawing = true;
+        self.to_draw = None;
+        self.expose(t, view);
+        self.drawing = false;
+        (t, self.to_draw.take())
+    }
+
     /// Expose every frame due up to `now` (what is in front of the camera at a frame's time
     /// from `view`) and return the next observation delivered by `now`, if any. Call until it
     /// returns `None`.
     pub fn poll(&mut self, now: f64, view: impl Fn(f64) -> View) -> Option<Delivered> {
         loop {
-            let t = self.cfg.clock_offset_s
-                + self.next_frame as f64 / self.cfg.fps * (1.0 + self.cfg.drift_ppm * 1e-6);
+            let t = self.next_exposure();
             if t > now {
                 break;
             }
@@ -487,6 +567,109 @@ mod tests {
 
     fn still(_: f64) -> Option<Vector3<f64>> {
         Some(Vector3::new(0.5, 0.0, 0.4))
+    }
+
+    #[test]
+    fn a_marker_facing_away_beyond_the_angle_limit_is_not_seen() {
+        let cfg = CameraConfig {
+            outlier_prob: 0.0,
+            dropout_start_prob: 0.0,
+            max_view_angle_deg: 75.0,
+            ..CameraConfig::default()
+        };
+        let p = still(0.0).unwrap();
+        let to_cam = (Vector3::from(cfg.extrinsics.translation_m) - p).normalize();
+        // Facing the camera, at 60° to it, at 80°, and its back to it.
+        let side = to_cam.cross(&Vector3::z()).normalize();
+        let at = |deg: f64| {
+            let r = deg.to_radians();
+            to_cam * r.cos() + side * r.sin()
+        };
+        for (normal, seen, limit) in [
+            (at(0.0), true, 75.0),
+            (at(60.0), true, 75.0),
+            (at(80.0), false, 75.0),
+            (-to_cam, false, 75.0),
+            (-to_cam, true, 180.0),
+        ] {
+            let mut cam = SimCamera::new(
+                CameraConfig {
+                    max_view_angle_deg: limit,
+                    ..cfg
+                },
+                3,
+            );
+            let mut got = 0;
+            for k in 0..1000 {
+                let view = |_: f64| View {
+                    normals: vec![(0, normal)],
+                    ..View::hand(Some(p))
+                };
+                while cam.poll(k as f64 * 1e-3, view).is_some() {
+                    got += 1;
+                }
+            }
+            assert_eq!(got > 0, seen, "normal {normal:?}, limit {limit}");
+            assert_eq!(cam.counters().facing_away > 0, !seen);
+        }
+        assert!(
+            CameraConfig {
+                max_view_angle_deg: 0.0,
+                ..cfg
+            }
+            .validate()
+            .unwrap_err()
+            .contains("max_view_angle_deg")
+        );
+    }
+
+    #[test]
+    fn a_camera_drawn_elsewhere_hides_the_marker_in_the_frames_the_measured_one_loses() {
+        // Bursts and a bar that crosses the line of sight half the time: the frame threads of
+        // the simulated cell must lose the marker exactly where `hrc sim`'s camera does.
+        let cfg = CameraConfig {
+            outlier_prob: 0.0,
+            dropout_start_prob: 0.05,
+            clock_offset_s: 0.013,
+            drift_ppm: 80.0,
+            ..CameraConfig::default()
+        };
+        let p = still(0.0).unwrap();
+        let cam = Vector3::from(cfg.extrinsics.translation_m);
+        let mid = (p + cam) / 2.0;
+        let view = |t: f64| {
+            let mut v = View::hand(Some(p));
+            if (t * 2.0).fract() < 0.5 {
+                v.occluders.push(Occluder {
+                    a: mid - Vector3::z(),
+                    b: mid + Vector3::z(),
+                    radius: 0.05,
+                });
+            }
+            v
+        };
+        let mut measured = SimCamera::new(cfg, 9);
+        let mut seen = Vec::new();
+        for k in 0..5000 {
+            while let Some(d) = measured.poll(k as f64 * 1e-3, view) {
+                seen.push(d.obs.capture_time);
+            }
+        }
+        let mut drawn = SimCamera::new(cfg, 9);
+        let mut drawn_at = Vec::new();
+        while drawn.next_exposure() < seen.last().copied().unwrap() + 1e-9 {
+            let t = drawn.next_exposure();
+            let (te, at) = drawn.expose_for_drawing(&view(t));
+            assert_eq!(te, t);
+            if let Some(q) = at {
+                let truth = cfg.extrinsics.isometry().inverse_transform_point(&p.into());
+                assert!((q - truth.coords).norm() < 1e-12, "drawn at its true place");
+                drawn_at.push(t);
+            }
+        }
+        let c = measured.counters();
+        assert!(c.hidden > 20 && c.occluded > 5, "{c:?}");
+        assert_eq!(drawn_at, seen);
     }
 
     #[test]
@@ -629,6 +812,7 @@ mod tests {
             let view = |_: f64| View {
                 markers: vec![(4, marker)],
                 occluders: vec![wall],
+                normals: Vec::new(),
             };
             let mut got = Vec::new();
             for k in 0..1000 {
@@ -653,6 +837,7 @@ mod tests {
         let view = |_: f64| View {
             markers: vec![(0, a), (9, b)],
             occluders: Vec::new(),
+            normals: Vec::new(),
         };
         let mut by_id: [Vec<f64>; 2] = Default::default();
         for k in 0..20_000 {

@@ -139,6 +139,20 @@ pub fn metrics_for(planner: &Planner, cell: &CellConfig) -> (MetricsBuilder, Vec
     (m, path)
 }
 
+/// The true position of the marker on `point` (`Scenario::view_at`'s, as the camera sees it):
+/// the scripted hand's for the right wrist while there is one, otherwise the person's point.
+fn marker_truth(
+    point: body::Point,
+    hand: Option<Vector3<f64>>,
+    person: Option<&body::Skeleton>,
+) -> Option<Vector3<f64>> {
+    match (point, person) {
+        (body::Point::RightWrist, _) if hand.is_some() => hand,
+        (point, Some(s)) => Some(s.at(point)),
+        (_, None) => None,
+    }
+}
+
 /// The virtual clock's stamp of scenario time `t` (ns; from 1 s, as a zero stamp means "not
 /// passed").
 pub fn virtual_ns(t: f64) -> u64 {
@@ -237,13 +251,24 @@ pub struct Engine<'a> {
     robot: SimBackend,
 }
 
-/// The scenario's cameras besides `sim_camera`, each with a seed of its own.
-pub fn extra_cameras(sc: &Scenario, seed: u64) -> Vec<SimCamera> {
+/// The scenario's cameras besides `sim_camera`, each with a seed of its own ([`camera_seed`]),
+/// rendering with its own calibration when it renders.
+pub fn extra_cameras(sc: &Scenario, seed: u64) -> Result<Vec<SimCamera>> {
     sc.extra_cameras
         .iter()
         .enumerate()
-        .map(|(k, c)| SimCamera::new(*c, seed.wrapping_add(7919 * (k as u64 + 1))))
+        .map(|(k, c)| {
+            let vision = sc.vision_of(k + 1).expect("a camera of the scenario");
+            SimCamera::with_source(*c, &vision, camera_seed(seed, k + 1))
+                .map_err(anyhow::Error::msg)
+                .with_context(|| crate::scenario::camera_field(k + 1))
+        })
         .collect()
+}
+
+/// Camera `k`'s seed in a run of `seed` (camera 0's is the run's).
+pub fn camera_seed(seed: u64, k: usize) -> u64 {
+    seed.wrapping_add(7919 * k as u64)
 }
 
 impl<'a> Engine<'a> {
@@ -254,7 +279,7 @@ impl<'a> Engine<'a> {
         let camera = SimCamera::with_source(sc.sim_camera, &sc.vision(), seed)
             .map_err(anyhow::Error::msg)
             .context("camera")?;
-        let extra = extra_cameras(sc, seed);
+        let extra = extra_cameras(sc, seed)?;
         let tracker = sc.cell.tracker()?;
         let planner = nodes::planner::planner_for(&sc.cell, opts.xi)?;
         // The robot starts at rest on the task's first point (flange pointing down, as in the
@@ -339,11 +364,23 @@ impl<'a> Engine<'a> {
             if k % ticks_per_plan == 0 {
                 let est = self.tracker.estimate(t)?;
                 // The true marker positions, as the camera sees them (`Scenario::view_at`).
-                tracking.observe(t, &est, |p| match (p, person.as_ref()) {
-                    (body::Point::RightWrist, _) if hand_now.is_some() => hand_now,
-                    (point, Some(s)) => Some(s.at(point)),
-                    (_, None) => None,
-                });
+                tracking.observe(t, &est, |p| marker_truth(p, hand_now, person.as_ref()));
+                // The error at the frame: each valid track's filter after its newest frame
+                // against the point at that frame's capture time.
+                for mm in &sc.cell.markers {
+                    let track = &est.points[mm.point as usize];
+                    if track.marker_id != Some(mm.id) || track.status != TrackStatus::Valid {
+                        continue;
+                    }
+                    let Some((tf, at)) = self.tracker.filtered(mm.id) else {
+                        continue;
+                    };
+                    let hand_f = self.hand.at(tf);
+                    let person_f = sc.person_at(tf, hand_f);
+                    if let Some(p) = marker_truth(mm.point, hand_f, person_f.as_ref()) {
+                        tracking.frame_error(mm.point, (at - p).norm());
+                    }
+                }
                 let mut m = nodes::wire::estimate_to_msg(&est);
                 m.header = next(1);
                 m.header.stamp(msgs::Stage::PerceptionOut, now);

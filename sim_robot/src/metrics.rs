@@ -166,7 +166,8 @@ pub struct RunMetrics {
     /// What the bridge's safety shield did (`null` when it is off).
     pub shield: Option<ShieldFigures>,
     /// How well perception tracked the marked body points against the ground truth
-    /// ([`crate::tracking`]; `null` where no tracker ran, as in a recording's summary).
+    /// ([`crate::tracking`]; a recorded run's from its estimates and ground truth; `null` where
+    /// no tracker ran).
     pub tracking: Option<crate::tracking::TrackingFigures>,
     /// Safe encounters, whole body (for aggregation).
     #[serde(skip)]

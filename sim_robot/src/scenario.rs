@@ -75,6 +75,8 @@ struct ScenarioFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     camera: Option<CameraCalibration>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    cameras: Option<Vec<CameraCalibration>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     robot: Option<RobotCell>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     workspace: Option<panda::Workspace>,
@@ -98,12 +100,48 @@ fn no_hand() -> HandMotion {
     HandMotion::Absent {}
 }
 
+/// A camera to add to a scenario (`hrc sim --add-camera`, `hrc eval --add-camera`): what is
+/// simulated (`[sim]`, a `[[extra_cameras]]` entry) and what the control PC knows of it
+/// (`[model]`, a `[perception] cameras` entry: its calibrated pose and noise).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AddedCamera {
+    /// The simulated camera.
+    pub sim: CameraConfig,
+    /// The tracker's model of it.
+    pub model: perception::CameraModel,
+}
+
+impl AddedCamera {
+    /// Read a camera file; errors name the file and the field.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let name = path.display().to_string();
+        let text = nodes::cell::read_config_text(path).map_err(|e| ScenarioError::Io {
+            path: name.clone(),
+            reason: format!("{e:#}"),
+        })?;
+        toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+            path: name,
+            reason: e.to_string(),
+        })
+    }
+}
+
+/// The scenario's name of camera `k`'s table (errors).
+pub fn camera_field(k: usize) -> String {
+    match k {
+        0 => "sim_camera".into(),
+        k => format!("extra_cameras[{}]", k - 1),
+    }
+}
+
 /// The cell's tables a scenario may hold.
-const CELL_TABLES: [&str; 8] = [
+const CELL_TABLES: [&str; 9] = [
     "task",
     "planner",
     "perception",
     "camera",
+    "cameras",
     "robot",
     "workspace",
     "operator",
@@ -125,6 +163,7 @@ impl Serialize for Scenario {
             planner: Some(c.planner),
             perception: Some(c.perception),
             camera: Some(c.camera),
+            cameras: (!c.cameras.is_empty()).then_some(c.cameras),
             robot: Some(c.robot),
             workspace: Some(c.workspace),
             operator: Some(c.operator),
@@ -185,6 +224,7 @@ impl Scenario {
             f.planner.is_some(),
             f.perception.is_some(),
             f.camera.is_some(),
+            f.cameras.is_some(),
             f.robot.is_some(),
             f.workspace.is_some(),
             f.operator.is_some(),
@@ -214,6 +254,7 @@ impl Scenario {
                 planner: f.planner.unwrap_or_default(),
                 perception: f.perception.unwrap_or_default(),
                 camera: f.camera.unwrap_or_default(),
+                cameras: f.cameras.unwrap_or_default(),
                 robot: f.robot.unwrap_or_default(),
                 workspace: f.workspace.unwrap_or_default(),
                 operator: f.operator.unwrap_or_default(),
@@ -327,6 +368,14 @@ impl Scenario {
         }
         if let Some(s) = &person {
             v.add_body(&s.body(0.0));
+            // Each marker faces away from the trunk's axis (pelvis to neck).
+            let (a, b) = (s.at(body::Point::Pelvis), s.at(body::Point::Neck));
+            for &(id, p) in &v.markers {
+                let (_, _, on_axis, _) = body::geometry::closest_segments(&a, &b, &p, &p);
+                if let Some(n) = (p - on_axis).try_normalize(1e-6) {
+                    v.normals.push((id, n));
+                }
+            }
         }
         if let Some(q) = q {
             let q = panda::kinematics::Joints::from_row_slice(q);
@@ -359,12 +408,6 @@ impl Scenario {
         for (k, c) in self.extra_cameras.iter().enumerate() {
             c.validate()
                 .map_err(|e| e.replacen("sim_camera", &format!("extra_cameras[{k}]"), 1))?;
-            if c.source != crate::camera::CameraSource::Markers {
-                return Err(format!(
-                    "extra_cameras[{k}].source: an extra camera is simulated by its noise model \
-                     (\"markers\"); only sim_camera renders"
-                ));
-            }
         }
         if self.extra_cameras.len() != self.cell.perception.cameras.len() {
             return Err(format!(
@@ -374,27 +417,52 @@ impl Scenario {
                 self.cell.perception.cameras.len()
             ));
         }
-        if self.sim_camera.source == crate::camera::CameraSource::Rendered
-            && self.cell.markers.len() > 1
-        {
-            return Err(format!(
-                "sim_camera.source = \"rendered\" draws one tag, the hand's: [[markers]] has {}",
-                self.cell.markers.len()
-            ));
+        for (k, c) in self.cameras().enumerate() {
+            if c.source == crate::camera::CameraSource::Rendered && self.cell.markers.len() > 1 {
+                return Err(format!(
+                    "{}.source = \"rendered\" draws one tag, the hand's: [[markers]] has {}",
+                    camera_field(k),
+                    self.cell.markers.len()
+                ));
+            }
+            self.vision_of(k)
+                .expect("a camera of the scenario")
+                .validate()
+                .map_err(|e| format!("{}: {e}", camera_field(k)))?;
         }
-        self.vision().validate()?;
         Ok(())
     }
 
     /// The rendered camera's settings: the cell camera's intrinsics and marker (a perfect
     /// calibration) and the simulated camera's images.
     pub fn vision(&self) -> VisionConfig {
-        VisionConfig {
-            intrinsics: self.cell.camera.intrinsics,
-            detector: self.cell.camera.detector.clone(),
-            render: self.sim_camera.render,
-            tag: self.sim_camera.tag,
-        }
+        self.vision_of(0).expect("camera 0")
+    }
+
+    /// The scenario with camera `c` added after its others (checked as a whole again).
+    pub fn add_camera(&mut self, c: &AddedCamera) -> Result<(), String> {
+        self.extra_cameras.push(c.sim);
+        self.cell.perception.cameras.push(c.model);
+        self.cell.validate().map_err(|e| format!("{e:#}"))?;
+        self.validate()
+    }
+
+    /// Every simulated camera: `sim_camera` (camera 0), then `extra_cameras`.
+    pub fn cameras(&self) -> impl Iterator<Item = &CameraConfig> {
+        std::iter::once(&self.sim_camera).chain(&self.extra_cameras)
+    }
+
+    /// Camera `k`'s rendering settings: the cell's calibration of camera k (intrinsics and
+    /// marker: a perfect calibration) and the simulated camera's images.
+    pub fn vision_of(&self, k: usize) -> Option<VisionConfig> {
+        let sim = self.cameras().nth(k)?;
+        let cal = self.cell.calibration(k)?;
+        Some(VisionConfig {
+            intrinsics: cal.intrinsics,
+            detector: cal.detector.clone(),
+            render: sim.render,
+            tag: sim.tag,
+        })
     }
 
     /// The hand's trajectory, placed on the task's nominal path; `base_dir` resolves replay files.

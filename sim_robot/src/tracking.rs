@@ -4,6 +4,10 @@
 //! `valid_age_s`: coverage), the position error of the published estimate (at the estimate's
 //! time, so the latency compensation's error is in it) while valid — p50, p95, max — and the
 //! longest stretch without a valid track. Sampled at every estimate the planner receives.
+//! Beside it, where the simulator can give the truth at any time (`hrc sim`, `hrc eval`), the
+//! error at the frame: the filter's own state after its newest frame against the true point
+//! at that frame's capture time — the cameras' measurement and fusion without the latency
+//! compensation's extrapolation, the figure comparable with a camera's stated accuracy.
 //! Memory stays flat however long the run: errors go into 0.1 mm bins up to [`ERROR_MAX_M`].
 
 use nalgebra::Vector3;
@@ -30,6 +34,10 @@ pub struct PointFigures {
     pub error_p50_m: Option<f64>,
     pub error_p95_m: Option<f64>,
     pub error_max_m: Option<f64>,
+    /// The error at the frame while valid (m): median, 95th percentile; `None` where it was
+    /// not measured (a recording) or the track was never valid.
+    pub frame_error_p50_m: Option<f64>,
+    pub frame_error_p95_m: Option<f64>,
     /// The longest stretch in the cell without a valid track (s).
     pub longest_gap_s: f64,
 }
@@ -43,25 +51,36 @@ pub struct TrackingFigures {
     pub points: Vec<PointFigures>,
 }
 
+/// Errors in 0.1 mm bins.
 #[derive(Debug, Clone)]
-struct Meter {
-    point: body::Point,
-    marker_id: u32,
-    samples: u64,
-    valid: u64,
+struct Histogram {
+    n: u64,
     bins: Vec<u32>,
     max: f64,
-    gap_start: Option<f64>,
-    longest_gap: f64,
-    last_t: f64,
 }
 
-impl Meter {
+impl Histogram {
+    fn new() -> Self {
+        Self {
+            n: 0,
+            bins: vec![0; BINS],
+            max: 0.0,
+        }
+    }
+
+    fn add(&mut self, e: f64) {
+        if e.is_finite() {
+            self.n += 1;
+            self.max = self.max.max(e);
+            self.bins[((e / BIN_M) as usize).min(BINS - 1)] += 1;
+        }
+    }
+
     fn quantile(&self, q: f64) -> Option<f64> {
-        if self.valid == 0 {
+        if self.n == 0 {
             return None;
         }
-        let rank = ((q * self.valid as f64).ceil() as u64).clamp(1, self.valid);
+        let rank = ((q * self.n as f64).ceil() as u64).clamp(1, self.n);
         let mut seen = 0u64;
         for (k, &n) in self.bins.iter().enumerate() {
             seen += n as u64;
@@ -72,6 +91,19 @@ impl Meter {
         }
         Some(self.max)
     }
+}
+
+#[derive(Debug, Clone)]
+struct Meter {
+    point: body::Point,
+    marker_id: u32,
+    samples: u64,
+    valid: u64,
+    error: Histogram,
+    frame_error: Histogram,
+    gap_start: Option<f64>,
+    longest_gap: f64,
+    last_t: f64,
 }
 
 /// The meter of a run.
@@ -95,8 +127,8 @@ impl TrackingMeter {
                     marker_id: m.id,
                     samples: 0,
                     valid: 0,
-                    bins: vec![0; BINS],
-                    max: 0.0,
+                    error: Histogram::new(),
+                    frame_error: Histogram::new(),
                     gap_start: None,
                     longest_gap: 0.0,
                     last_t: 0.0,
@@ -114,6 +146,25 @@ impl TrackingMeter {
         est: &ObstacleEstimate,
         truth: impl Fn(body::Point) -> Option<Vector3<f64>>,
     ) {
+        self.observe_tracks(
+            t,
+            |point, id| {
+                let track = &est.points[point as usize];
+                (track.marker_id == Some(id) && track.status == TrackStatus::Valid)
+                    .then_some(track.mean)
+            },
+            truth,
+        );
+    }
+
+    /// As [`Self::observe`], the estimate given by `valid(point, marker_id)`: the point's
+    /// tracked position when its track of that marker is valid (a recorded estimate's).
+    pub fn observe_tracks(
+        &mut self,
+        t: f64,
+        valid: impl Fn(body::Point, u32) -> Option<Vector3<f64>>,
+        truth: impl Fn(body::Point) -> Option<Vector3<f64>>,
+    ) {
         let dt = self.dt;
         for m in &mut self.meters {
             let Some(p) = truth(m.point) else {
@@ -125,22 +176,23 @@ impl TrackingMeter {
             };
             m.samples += 1;
             m.last_t = t;
-            let track = &est.points[m.point as usize];
-            let valid = track.marker_id == Some(m.marker_id) && track.status == TrackStatus::Valid;
-            if valid {
+            if let Some(mean) = valid(m.point, m.marker_id) {
                 m.valid += 1;
-                let e = (track.mean - p).norm();
-                if e.is_finite() {
-                    m.max = m.max.max(e);
-                    let k = ((e / BIN_M) as usize).min(BINS - 1);
-                    m.bins[k] += 1;
-                }
+                m.error.add((mean - p).norm());
                 if let Some(s) = m.gap_start.take() {
                     m.longest_gap = m.longest_gap.max(t - s);
                 }
             } else if m.gap_start.is_none() {
                 m.gap_start = Some(t);
             }
+        }
+    }
+
+    /// The error at the frame of `point`'s valid track at this sample: its filter's position
+    /// after the newest frame against the truth at that frame's capture time (m).
+    pub fn frame_error(&mut self, point: body::Point, error_m: f64) {
+        if let Some(m) = self.meters.iter_mut().find(|m| m.point == point) {
+            m.frame_error.add(error_m);
         }
     }
 
@@ -157,9 +209,11 @@ impl TrackingMeter {
                     in_cell_s: m.samples as f64 * self.dt,
                     coverage_pct: (m.samples > 0)
                         .then(|| 100.0 * m.valid as f64 / m.samples as f64),
-                    error_p50_m: m.quantile(0.5),
-                    error_p95_m: m.quantile(0.95),
-                    error_max_m: (m.valid > 0).then_some(m.max),
+                    error_p50_m: m.error.quantile(0.5),
+                    error_p95_m: m.error.quantile(0.95),
+                    error_max_m: (m.error.n > 0).then_some(m.error.max),
+                    frame_error_p50_m: m.frame_error.quantile(0.5),
+                    frame_error_p95_m: m.frame_error.quantile(0.95),
                     longest_gap_s: m.longest_gap.max(open),
                 }
             })
@@ -245,6 +299,24 @@ mod tests {
             });
         }
         assert!((m.figures().hand.unwrap().longest_gap_s - 0.3).abs() < 1e-9);
+        // No error at the frame unless one is given; the given ones their own figures.
+        assert_eq!(h.frame_error_p95_m, None);
+        let mut m2 = TrackingMeter::new(&map, 0.01);
+        for k in 0..100 {
+            m2.frame_error(body::Point::RightWrist, if k < 90 { 0.001 } else { 0.003 });
+            // A point without a marker is not metered.
+            m2.frame_error(body::Point::Neck, 1.0);
+        }
+        let h2 = m2.figures().hand.unwrap();
+        assert!(
+            (h2.frame_error_p50_m.unwrap() - 0.001).abs() < 2e-4,
+            "{h2:?}"
+        );
+        assert!(
+            (h2.frame_error_p95_m.unwrap() - 0.003).abs() < 2e-4,
+            "{h2:?}"
+        );
+        assert_eq!(m2.figures().points.len(), 1);
         // Another marker's track is not this point's.
         let mut m = TrackingMeter::new(&map, 0.01);
         m.observe(0.0, &est(TrackStatus::Valid, 7, truth), |_| Some(truth));

@@ -296,7 +296,8 @@ impl Renderer {
             let r = self.kernel.len() / 2;
             let (x0, y0) = (x0.saturating_sub(r), y0.saturating_sub(r));
             let (x1, y1) = ((x1 + r).min(w - 1), (y1 + r).min(h - 1));
-            for y in y0..=y1 {
+            // The vertical pass reads `r` rows beyond the region: the horizontal one covers them.
+            for y in y0.saturating_sub(r)..=(y1 + r).min(h - 1) {
                 for x in x0..=x1 {
                     let mut s = 0.0;
                     for (k, kv) in self.kernel.iter().enumerate() {

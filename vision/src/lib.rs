@@ -19,8 +19,10 @@
 // `!(x > limit)` is meant: it rejects NaN as well as small values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod board;
 pub mod camera;
 pub mod detect;
+pub mod extrinsics;
 pub mod family;
 #[rustfmt::skip]
 mod families_data;

@@ -76,7 +76,28 @@ pub fn solve<const N: usize>(
     px: &[Vector2<f64>; N],
     cam: &Intrinsics,
 ) -> Result<PlanarPose, PoseError> {
-    if N < 4 {
+    check(model, px)?;
+    let norm: [Vector2<f64>; N] = std::array::from_fn(|i| cam.normalise(px[i]));
+    solve_normalised(model, px, &norm, cam)
+}
+
+/// [`solve`] for any number of points (a board of tags: every corner seen); `model` and `px`
+/// pair up.
+pub fn solve_points(
+    model: &[Vector2<f64>],
+    px: &[Vector2<f64>],
+    cam: &Intrinsics,
+) -> Result<PlanarPose, PoseError> {
+    if model.len() != px.len() {
+        return Err(PoseError::Degenerate("model and pixel counts differ"));
+    }
+    check(model, px)?;
+    let norm: Vec<Vector2<f64>> = px.iter().map(|p| cam.normalise(*p)).collect();
+    solve_normalised(model, px, &norm, cam)
+}
+
+fn check(model: &[Vector2<f64>], px: &[Vector2<f64>]) -> Result<(), PoseError> {
+    if model.len() < 4 {
         return Err(PoseError::Degenerate("fewer than 4 points"));
     }
     if model
@@ -86,8 +107,16 @@ pub fn solve<const N: usize>(
     {
         return Err(PoseError::NonFinite);
     }
-    let norm: [Vector2<f64>; N] = std::array::from_fn(|i| cam.normalise(px[i]));
-    let h = homography(model, &norm)?;
+    Ok(())
+}
+
+fn solve_normalised(
+    model: &[Vector2<f64>],
+    px: &[Vector2<f64>],
+    norm: &[Vector2<f64>],
+    cam: &Intrinsics,
+) -> Result<PlanarPose, PoseError> {
+    let h = homography(model, norm)?;
     let (r0, t0) = decompose(&h)?;
     let first = refine(model, px, cam, r0, t0);
     let twin = twin(&first.0, &first.1).map(|(r, t)| refine(model, px, cam, r, t));
@@ -101,14 +130,15 @@ pub fn solve<const N: usize>(
     Ok(PlanarPose {
         rotation: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
         translation: t,
-        rms_px: (cost / N as f64).sqrt(),
+        rms_px: (cost / model.len() as f64).sqrt(),
     })
 }
 
 /// Similarity that moves the points' centroid to 0 and their mean distance to √2.
-fn normaliser<const N: usize>(pts: &[Vector2<f64>; N]) -> Result<Matrix3<f64>, PoseError> {
-    let c = pts.iter().sum::<Vector2<f64>>() / N as f64;
-    let d = pts.iter().map(|p| (p - c).norm()).sum::<f64>() / N as f64;
+fn normaliser(pts: &[Vector2<f64>]) -> Result<Matrix3<f64>, PoseError> {
+    let n = pts.len() as f64;
+    let c = pts.iter().sum::<Vector2<f64>>() / n;
+    let d = pts.iter().map(|p| (p - c).norm()).sum::<f64>() / n;
     if !(d > 1e-12) {
         return Err(PoseError::Degenerate("all points coincide"));
     }
@@ -131,16 +161,13 @@ fn apply(t: &Matrix3<f64>, p: &Vector2<f64>) -> Vector2<f64> {
 }
 
 /// Homography model plane → normalised image (normalised DLT).
-fn homography<const N: usize>(
-    model: &[Vector2<f64>; N],
-    img: &[Vector2<f64>; N],
-) -> Result<Matrix3<f64>, PoseError> {
+fn homography(model: &[Vector2<f64>], img: &[Vector2<f64>]) -> Result<Matrix3<f64>, PoseError> {
     let tm = normaliser(model)?;
     let ti = normaliser(img)?;
     let mut ata = SMatrix::<f64, 9, 9>::zeros();
-    for i in 0..N {
-        let m = apply(&tm, &model[i]);
-        let p = apply(&ti, &img[i]);
+    for (m, p) in model.iter().zip(img) {
+        let m = apply(&tm, m);
+        let p = apply(&ti, p);
         let rows = [
             SVector::<f64, 9>::from([-m.x, -m.y, -1.0, 0.0, 0.0, 0.0, p.x * m.x, p.x * m.y, p.x]),
             SVector::<f64, 9>::from([0.0, 0.0, 0.0, -m.x, -m.y, -1.0, p.y * m.x, p.y * m.y, p.y]),
@@ -247,23 +274,25 @@ fn residual(
     (res, j)
 }
 
-fn cost<const N: usize>(
-    model: &[Vector2<f64>; N],
-    px: &[Vector2<f64>; N],
+fn cost(
+    model: &[Vector2<f64>],
+    px: &[Vector2<f64>],
     cam: &Intrinsics,
     r: &Matrix3<f64>,
     t: &Vector3<f64>,
 ) -> f64 {
-    (0..N)
-        .map(|i| residual(cam, r, t, &model[i], &px[i]).0.norm_squared())
+    model
+        .iter()
+        .zip(px)
+        .map(|(m, p)| residual(cam, r, t, m, p).0.norm_squared())
         .sum()
 }
 
 /// Levenberg–Marquardt on the pixel reprojection error; returns rotation, translation and the
 /// sum of squared residuals (px²).
-fn refine<const N: usize>(
-    model: &[Vector2<f64>; N],
-    px: &[Vector2<f64>; N],
+fn refine(
+    model: &[Vector2<f64>],
+    px: &[Vector2<f64>],
     cam: &Intrinsics,
     mut r: Matrix3<f64>,
     mut t: Vector3<f64>,
@@ -273,8 +302,8 @@ fn refine<const N: usize>(
     for _ in 0..50 {
         let mut jtj = Matrix6::<f64>::zeros();
         let mut jtr = Vector6::<f64>::zeros();
-        for i in 0..N {
-            let (res, j) = residual(cam, &r, &t, &model[i], &px[i]);
+        for (m, p) in model.iter().zip(px) {
+            let (res, j) = residual(cam, &r, &t, m, p);
             jtj += j.transpose() * j;
             jtr += j.transpose() * res;
         }

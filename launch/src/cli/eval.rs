@@ -49,6 +49,10 @@ pub struct Args {
     /// takes, e.g. `--set avoidance.enabled=0` for the paper's method alone.
     #[arg(long = "set", value_name = "NAME=VALUE", value_parser = crate::harness::tune::parse_assignment)]
     pub sets: Vec<(String, f64)>,
+    /// Add a camera to every scenario (repeatable): a TOML file with `[sim]` and `[model]`
+    /// (`hrc sim --add-camera`), e.g. `launch/config/overhead_camera.toml`.
+    #[arg(long = "add-camera", value_name = "FILE")]
+    pub add_cameras: Vec<PathBuf>,
 }
 
 /// Evaluate and print the table.
@@ -58,6 +62,7 @@ pub fn run(a: Args) -> Result<()> {
     for (path, sc) in scenarios.iter_mut() {
         crate::harness::tune::apply(&mut sc.cell.planner, &a.sets)
             .with_context(|| path.display().to_string())?;
+        super::add_cameras(sc, &a.add_cameras).with_context(|| path.display().to_string())?;
     }
     anyhow::ensure!(
         !scenarios.is_empty(),

@@ -153,6 +153,21 @@ impl ShieldArg {
     }
 }
 
+/// Add the cameras of `files` (`--add-camera`) to `sc`: each file read once per scenario (a few
+/// hundred bytes), the scenario checked again with them.
+#[cfg(feature = "sim")]
+pub fn add_cameras(
+    sc: &mut sim_robot::scenario::Scenario,
+    files: &[std::path::PathBuf],
+) -> anyhow::Result<()> {
+    for f in files {
+        let c = sim_robot::scenario::AddedCamera::load(f)?;
+        sc.add_camera(&c)
+            .map_err(|e| anyhow::anyhow!("--add-camera {}: {e}", f.display()))?;
+    }
+    Ok(())
+}
+
 /// Keep the scenarios at odd (1st, 3rd, …) or even file positions: a tune/report split.
 pub fn split<T>(items: Vec<T>, split: Option<&str>) -> anyhow::Result<Vec<T>> {
     let keep = match split {

@@ -51,6 +51,11 @@ pub struct Args {
     /// `markers` (noise model) or `rendered` (rendered frames through the AprilTag detector).
     #[arg(long, value_enum)]
     pub camera: Option<CameraArg>,
+    /// Add a camera to the scenario (repeatable): a TOML file with `[sim]` (the simulated
+    /// camera, an `[[extra_cameras]]` entry) and `[model]` (the tracker's, a `[perception]
+    /// cameras` entry), e.g. `launch/config/overhead_camera.toml`.
+    #[arg(long = "add-camera", value_name = "FILE")]
+    pub add_cameras: Vec<PathBuf>,
     /// Print one JSON object with the metrics and `passed` on standard output.
     #[arg(long)]
     pub json: bool,
@@ -89,6 +94,7 @@ pub fn run(a: Args) -> Result<()> {
         sc.sim_camera.source = c.into();
     }
     crate::harness::tune::apply(&mut sc.cell.planner, &a.sets)?;
+    super::add_cameras(&mut sc, &a.add_cameras)?;
     let opts = sim::SimOptions {
         controller: a.controller,
         xi: a.xi,

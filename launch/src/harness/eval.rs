@@ -102,6 +102,10 @@ pub struct Row {
     pub hand_coverage_pct: Option<f64>,
     #[serde(default)]
     pub hand_error_p95_m: Option<f64>,
+    /// The worst run's 95th-percentile error at the frame (m): the filter after its newest
+    /// frame against the truth at its capture time, without the latency compensation.
+    #[serde(default)]
+    pub hand_frame_error_p95_m: Option<f64>,
     #[serde(default)]
     pub hand_longest_gap_s: Option<f64>,
     /// Runs.
@@ -389,6 +393,10 @@ pub fn aggregate(cfg: Config, runs: &[sim::SimRun]) -> Row {
                 / in_cell
         }),
         hand_error_p95_m: hands.iter().filter_map(|h| h.error_p95_m).reduce(f64::max),
+        hand_frame_error_p95_m: hands
+            .iter()
+            .filter_map(|h| h.frame_error_p95_m)
+            .reduce(f64::max),
         hand_longest_gap_s: hands.iter().map(|h| h.longest_gap_s).reduce(f64::max),
         controller: cfg.controller.name().into(),
         xi: cfg.xi,
@@ -464,11 +472,11 @@ pub fn table(rows: &[Row]) -> String {
     if relative {
         s += " overhead / ssm-stop's |";
     }
-    s += " min gap (m) | flange: rho (%) | robot-caused | min dist (m) | limit viol. | hand tracked (%) | hand error p95 (cm) | longest gap (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|";
+    s += " min gap (m) | flange: rho (%) | robot-caused | min dist (m) | limit viol. | hand tracked (%) | hand error p95 (cm) | at the frame (cm) | longest gap (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|";
     if relative {
         s += "---|";
     }
-    s += "---|---|---|---|---|---|---|---|\n";
+    s += "---|---|---|---|---|---|---|---|---|\n";
     for r in rows {
         let opt = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
         s += &format!(
@@ -506,7 +514,7 @@ pub fn table(rows: &[Row]) -> String {
             };
         }
         s += &format!(
-            " {} | {} ({}) | {} | {} | {} | {} | {} | {} |\n",
+            " {} | {} ({}) | {} | {} | {} | {} | {} | {} | {} |\n",
             opt(r.min_distance_m, 3),
             opt(r.flange.rho_pct, 2),
             r.flange.encounters,
@@ -515,6 +523,7 @@ pub fn table(rows: &[Row]) -> String {
             r.limit_violations,
             opt(r.hand_coverage_pct, 1),
             opt(r.hand_error_p95_m.map(|e| e * 100.0), 2),
+            opt(r.hand_frame_error_p95_m.map(|e| e * 100.0), 2),
             opt(r.hand_longest_gap_s, 2),
         );
     }

@@ -59,8 +59,55 @@ pub fn from_recording(
         m.limit_violation();
     }
     let mut metrics = m.finish(finish.done_at(), t_end);
+    metrics.tracking = Some(tracking(rec, sc));
     metrics.shield =
         sim_robot::metrics::ShieldFigures::from_modes(rec.states.iter().map(|s| s.rec.mode), t_end);
     let passed = super::sim::passed(sc, hand_left, &metrics, finish.done_at());
     Ok((metrics, passed))
+}
+
+/// The tracking figures of a recorded run (`sim_robot::tracking`), sampled every planner
+/// period (10 ms) of ground truth against the newest estimate published by then, as the
+/// planner would have it: a track counts as valid while its newest frame is at most the
+/// tracker's `valid_age_s` old at that moment, however long ago the estimate was sent.
+fn tracking(rec: &Recording, sc: &Scenario) -> sim_robot::tracking::TrackingFigures {
+    const PERIOD_S: f64 = 0.01;
+    let mut meter = sim_robot::tracking::TrackingMeter::new(&sc.cell.markers, PERIOD_S);
+    let valid_age_s = sc.cell.perception.valid_age_s;
+    let mut est: Vec<_> = rec.obstacles.iter().map(|a| &a.rec).collect();
+    est.sort_by_key(|o| o.header.stamps_ns.perception_out);
+    let mut next = 0;
+    let mut newest = None;
+    let mut due = 0.0;
+    for tr in rec.truth.iter().map(|a| &a.rec) {
+        if tr.scenario_time_s + 1e-9 < due {
+            continue;
+        }
+        due = tr.scenario_time_s + PERIOD_S;
+        let mono = tr.header.stamps_ns.capture;
+        while next < est.len() && est[next].header.stamps_ns.perception_out <= mono {
+            newest = Some(est[next]);
+            next += 1;
+        }
+        let Some(o) = newest else { continue };
+        // What the planner holds at this moment: the newest estimate, its tracks aged by the
+        // time since it was made (no estimate for a while — a stalled perception, a cut link —
+        // leaves a track that was valid when sent but no longer is).
+        let held_s = (mono as f64 * 1e-9 - o.time_s).max(0.0);
+        meter.observe_tracks(
+            tr.scenario_time_s,
+            |point, id| {
+                o.points
+                    .iter()
+                    .find(|p| p.point == point.name() && p.marker_id == id && p.status == "valid")
+                    .filter(|p| p.age_s.is_some_and(|a| a + held_s <= valid_age_s))
+                    .map(|p| Vector3::from(p.mean))
+            },
+            |point| match point {
+                body::Point::RightWrist if tr.hand.is_some() => tr.hand.map(Vector3::from),
+                point => tr.body.map(|b| Vector3::from(b[point as usize])),
+            },
+        );
+    }
+    meter.figures()
 }

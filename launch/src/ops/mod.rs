@@ -3,9 +3,10 @@
 //! run; [`recording`] writes every topic to MCAP and serves it live (its writer, the schema
 //! table, the reader, the recovery of a cut-off file); [`replay`] feeds a recording into the
 //! pipeline, [`serve`] plays it to Foxglove; [`profile`] turns a recording's stage stamps into
-//! latency tables; [`camera`] renders and measures recorded camera frames; [`cpu`] reads the
-//! machine's CPU shares.
+//! latency tables; [`camera`] renders and measures recorded camera frames, [`calibrate`] finds a second
+//! camera's pose from a tag board; [`cpu`] reads the machine's CPU shares.
 
+pub mod calibrate;
 pub mod camera;
 pub mod cpu;
 pub mod launch_file;

@@ -53,7 +53,13 @@ pub fn run(
             let Some(first) = rec.markers.first() else {
                 bail!("{} has no camera observations", file.display());
             };
-            let mut tx = ipc.publisher(topics::MARKERS)?;
+            // Each camera's on its own topic, as the cameras published them.
+            let mut txs = Vec::new();
+            for k in 0..topics::MAX_CAMERAS {
+                if rec.markers.iter().any(|m| m.rec.camera as usize == k) {
+                    txs.push((k, ipc.publisher(topics::markers(k).expect("k < MAX"))?));
+                }
+            }
             let (r0, n0) = (first.log_time, now_ns());
             let mut n = 0;
             for m in &rec.markers {
@@ -61,6 +67,9 @@ pub fn run(
                     break;
                 }
                 let mut msg = msgs::MarkerObservation::from(&m.rec);
+                let Some((_, tx)) = txs.iter_mut().find(|(k, _)| *k == msg.camera as usize) else {
+                    continue; // a camera beyond the cell's largest (refused when recorded)
+                };
                 let h = m.rec.header.header();
                 let latency = h.span(Stage::Capture, Stage::CameraOut).unwrap_or(0);
                 let now = now_ns();

@@ -173,8 +173,11 @@ struct Processes<'a> {
     prefix: String,
     cell: PathBuf,
     scenario: Option<PathBuf>,
-    /// Perception is told to detect in frames (the scenario's camera renders).
+    /// Perception is told to detect in frames (the scenario's camera renders), unless
+    /// `camera0` runs for it.
     frames: bool,
+    /// The launch file starts a `camera0` process.
+    camera0: bool,
     recorder_args: Vec<String>,
 }
 
@@ -223,8 +226,16 @@ impl Processes<'_> {
             (Some(s), true) => a.extend(["--scenario".into(), s.display().to_string()]),
             _ => a.extend(["--cell".into(), self.cell.display().to_string()]),
         }
-        if role == Role::Perception && self.frames && !spec.args.iter().any(|x| x == "--input") {
+        if role == Role::Perception
+            && self.frames
+            && !self.camera0
+            && !spec.args.iter().any(|x| x == "--input")
+        {
             a.extend(["--input".into(), "frames".into()]);
+        }
+        if let Some(k) = Role::camera_index(&spec.name) {
+            a[1] = Role::Camera.name().into();
+            a.extend(["--camera".into(), k.to_string()]);
         }
         a.extend(spec.args.iter().cloned());
         a
@@ -308,6 +319,16 @@ fn earlier_recording(out_dir: &Path) -> Option<PathBuf> {
 /// Run a launch file. `base` resolves the launch file's relative paths.
 /// Returns the summary when the run was recorded.
 pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Summary>> {
+    // A process's relative `--config` is the launch file's neighbour, wherever `hrc up` runs.
+    let mut resolved = file.clone();
+    for p in &mut resolved.process {
+        for i in 1..p.args.len() {
+            if p.args[i - 1] == "--config" && Path::new(&p.args[i]).is_relative() {
+                p.args[i] = base.join(&p.args[i]).display().to_string();
+            }
+        }
+    }
+    let file = &resolved;
     let prefix = opts.prefix.clone().unwrap_or_else(|| file.prefix.clone());
     // One run per prefix, and none while a process of an earlier one still lives (orphans of
     // a supervisor that died): refused before anything is started or written.
@@ -321,6 +342,36 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         nodes::ownership::ensure_free(&prefix, role)?;
     }
     let (world, cell) = world(file, base, &opts.out_dir)?;
+    #[cfg(feature = "sim")]
+    if let World::Scenario(sc, path, ..) = &world {
+        // A rendered camera's frames need a detector: camera 0's is perception itself unless
+        // a `camera0` process runs, every other one's a `cameraK` process.
+        for (k, c) in sc.cameras().enumerate().skip(1) {
+            let name = nodes::camera::process_name(k);
+            if c.source == sim_robot::camera::CameraSource::Rendered
+                && !file.process.iter().any(|p| p.name == name)
+            {
+                bail!(
+                    "{}: {} renders frames, but the launch file starts no {name} process to \
+                     detect in them (add [[process]] name = \"{name}\")",
+                    path.display(),
+                    sim_robot::scenario::camera_field(k)
+                );
+            }
+        }
+    }
+    for (i, p) in file.process.iter().enumerate() {
+        if let Some(k) = Role::camera_index(&p.name)
+            && k >= cell.camera_count()
+        {
+            bail!(
+                "process[{i}].name: {:?} is camera {k}, but the cell has {} camera(s) (camera 0 \
+                 and [perception] cameras)",
+                p.name,
+                cell.camera_count()
+            );
+        }
+    }
     if file.record
         && let Some(old) = earlier_recording(&opts.out_dir)
     {
@@ -443,6 +494,7 @@ pub fn run(file: &LaunchFile, base: &Path, opts: &UpOptions) -> Result<Option<Su
         cell: cell_path,
         scenario,
         frames,
+        camera0: file.process.iter().any(|p| p.name == "camera0"),
         recorder_args,
     };
     let mut sup = Supervisor::new(spawn, &file.process, file.record);

@@ -2,8 +2,10 @@
 //! camera sees its marker (fps, latency, noise, dropouts) and publishes observations, and the
 //! simulated Panda answers every 1 kHz command of the bridge with its measured state. Ground
 //! truth (true hand, flange) goes out for the recorder and the metrics. With a rendered camera
-//! (`camera.source = "rendered"`) the cell publishes frames instead ([`crate::sim_frames`]) and
-//! the perception process detects the marker in them.
+//! (`source = "rendered"`) the cell publishes that camera's frames instead
+//! ([`super::frames`]) and a detector (the camera process, or perception itself) finds the
+//! marker in them. Each camera publishes on its own topics (`camera/markers` or
+//! `camera/<k>/markers`, `camera/frames` or `camera/<k>/frames`), on its own clock.
 //!
 //! The scenario clock starts with the first command that carries a planner setpoint (the whole
 //! pipeline is up), so the hand arrives when the robot is moving, as in `hrc sim`. The process
@@ -134,21 +136,23 @@ pub fn run(common: &SimArgs) -> Result<()> {
     let hand = sc.hand_trajectory(&dir).map_err(anyhow::Error::msg)?;
     let seed = cfg.seed.unwrap_or(sc.seed);
     let rendered = sc.sim_camera.source == CameraSource::Rendered;
-    // The marker camera runs in the loop; the rendered one in its own thread.
+    // The marker cameras run in the loop; each rendered one in its own thread.
     let mut camera = SimCamera::new(sc.sim_camera, seed);
-    let mut extra = crate::lockstep::extra_cameras(&sc, seed);
+    let mut extra = crate::lockstep::extra_cameras(&sc, seed)?;
     let clock = Arc::new(sim_frames::Clock::default());
-    let frames = if rendered {
-        Some(sim_frames::spawn(
-            common.prefix.clone(),
-            &sc,
-            hand.clone(),
-            seed,
-            clock.clone(),
-        )?)
-    } else {
-        None
-    };
+    let mut frames = Vec::new();
+    for (k, c) in sc.cameras().enumerate() {
+        if c.source == CameraSource::Rendered {
+            frames.push(sim_frames::spawn(
+                common.prefix.clone(),
+                &sc,
+                k,
+                hand.clone(),
+                seed,
+                clock.clone(),
+            )?);
+        }
+    }
     let mut robot = SimBackend::new(PandaConfig::at_task_start(&sc.cell.task)?);
     let ipc = Ipc::new("sim_robot", &common.prefix)?;
     // Every command is kept for up to a second (the largest buffer): a stall of this process
@@ -158,6 +162,9 @@ pub fn run(common: &SimArgs) -> Result<()> {
     let setpoints = ipc.subscriber(topics::SETPOINT, 1, false)?;
     let mut feedback = ipc.publisher(topics::FEEDBACK)?;
     let mut markers = ipc.publisher(topics::MARKERS)?;
+    let mut extra_markers = (1..sc.cell.camera_count())
+        .map(|k| ipc.publisher(topics::markers(k).expect("validated count")))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut truth = ipc.publisher(topics::GROUND_TRUTH)?;
     let waitset = WaitSetBuilder::new()
         .create::<Svc>()
@@ -286,6 +293,9 @@ pub fn run(common: &SimArgs) -> Result<()> {
         }
         let Some(start) = t0 else { return Ok(true) };
         let t = ns_to_s(now.saturating_sub(start));
+        if !frames.is_empty() {
+            clock.set_q(&meas.q);
+        }
         if !any && gone {
             // No bridge (killed, restarting, stopped): the robot rests where it stands and the
             // person goes on; the ground truth says so every millisecond, so that the metrics
@@ -314,8 +324,11 @@ pub fn run(common: &SimArgs) -> Result<()> {
                 markers.next_seq(),
             ))?;
         }
-        // Cameras 1, 2, … on their own clocks (the noise model: the rendered path draws one).
-        for (k, cam) in extra.iter_mut().enumerate() {
+        // Cameras 1, 2, … on their own clocks and topics (a rendered one from its thread).
+        for ((k, cam), out) in extra.iter_mut().enumerate().zip(&mut extra_markers) {
+            if cam.config().source == CameraSource::Rendered {
+                continue;
+            }
             while let Some(d) = cam.poll(t, |tc| sc.view_at(tc, hand.at(tc), Some(&meas.q))) {
                 let capture = start + msgs::clock::s_to_ns(d.obs.capture_time);
                 let mut m = marker_msg(
@@ -323,10 +336,10 @@ pub fn run(common: &SimArgs) -> Result<()> {
                     &d.obs.position_cam,
                     capture,
                     now_ns(),
-                    markers.next_seq(),
+                    out.next_seq(),
                 );
                 m.camera = k as u32 + 1;
-                markers.send(m)?;
+                out.send(m)?;
             }
         }
         if let Some(sp) = setpoints.latest()? {
@@ -392,7 +405,7 @@ pub fn run(common: &SimArgs) -> Result<()> {
         tracing::info!("the bridge's command stream ended: the simulated cell stops");
     }
     clock.stop.store(true, Ordering::Relaxed);
-    if let Some(th) = frames {
+    for th in frames {
         match th.join() {
             Ok(Ok(n)) => tracing::info!(frames = n, "camera thread stopped"),
             Ok(Err(e)) => tracing::error!("camera thread: {e:#}"),

@@ -338,6 +338,8 @@ pub struct RunEncoder {
     sinks: Sinks,
     offset_ns: i128,
     stats: [TopicStats; TOPICS.len()],
+    /// Cameras 1, 2, …'s marker topics.
+    camera_stats: [TopicStats; msgs::topics::MAX_CAMERAS - 1],
     scene: Option<SceneModel>,
     scene_ns: u64,
     last_scene: Option<u64>,
@@ -371,6 +373,7 @@ impl RunEncoder {
             sinks,
             offset_ns,
             stats: Default::default(),
+            camera_stats: Default::default(),
             scene,
             scene_ns: (scene_period_s * 1e9) as u64,
             last_scene: None,
@@ -536,15 +539,22 @@ impl RunEncoder {
         }
     }
 
-    /// A camera observation taken at `at` (monotonic ns).
+    /// A camera observation taken at `at` (monotonic ns). Every camera's go into one channel
+    /// (each says its camera); each camera's sequence is counted on its own (its own topic and
+    /// publisher): cameras 1, 2, … as `camera/<k>/markers`.
     pub fn marker(&mut self, m: &msgs::MarkerObservation, at: u64) {
-        self.json(
-            ch::MARKERS,
-            &m.header,
-            MarkerRec::from(m),
-            at,
-            Some(Stage::CameraOut),
-        );
+        let k = m.camera as usize;
+        if k == 0 {
+            self.see(ch::MARKERS, &m.header);
+        } else if k < msgs::topics::MAX_CAMERAS {
+            let lost = self.camera_stats[k - 1].see(m.header.seq);
+            if lost > 0 {
+                tracing::warn!(camera = k, lost, "samples lost: the recorder fell behind");
+            }
+        }
+        if let Ok(data) = serde_json::to_vec(&MarkerRec::from(m)) {
+            self.emit(ch::MARKERS, &m.header, at, Some(Stage::CameraOut), data);
+        }
     }
 
     /// The gap of a hand at `p` to the arm at `q` (m), when the scene knows the arm.
@@ -708,12 +718,20 @@ impl RunEncoder {
         self.proto(ch::TF, t, t, &frames);
     }
 
-    /// The per-topic statistics so far, by topic name.
+    /// The per-topic statistics so far, by topic name (cameras 1, 2, … by their own topics,
+    /// when they published).
     pub fn stats(&self) -> BTreeMap<String, TopicStats> {
+        let cameras = msgs::topics::CAMERA_MARKERS[1..]
+            .iter()
+            .zip(&self.camera_stats)
+            .filter(|(_, s)| s.count > 0)
+            .map(|(t, s)| (t.name, s));
         TOPICS
             .iter()
+            .map(|(_, t)| *t)
             .zip(&self.stats)
-            .map(|((_, t), s)| (t.to_string(), s.clone()))
+            .chain(cameras)
+            .map(|(t, s)| (t.to_string(), s.clone()))
             .collect()
     }
 

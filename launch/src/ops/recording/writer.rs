@@ -56,7 +56,8 @@ pub struct RecordOptions {
 pub const LIVE_RATE_HZ: f64 = 50.0;
 
 struct Subs {
-    markers: Sub<msgs::MarkerObservation>,
+    /// Every camera's detections (camera 0's first), into one channel: each says its camera.
+    markers: Vec<Sub<msgs::MarkerObservation>>,
     obstacle: Sub<msgs::ObstacleEstimate>,
     setpoint: Sub<msgs::Setpoint>,
     command: Sub<msgs::RobotCommand>,
@@ -70,9 +71,12 @@ struct Subs {
 }
 
 impl Subs {
-    fn new(ipc: &Ipc, frames: bool) -> Result<Self> {
+    fn new(ipc: &Ipc, frames: bool, cameras: usize) -> Result<Self> {
         Ok(Self {
-            markers: ipc.subscriber(topics::MARKERS, MAX_BUFFER, false)?,
+            markers: (0..cameras)
+                .filter_map(topics::markers)
+                .map(|t| ipc.subscriber(t, MAX_BUFFER, false))
+                .collect::<Result<_, _>>()?,
             obstacle: ipc.subscriber(topics::OBSTACLE, MAX_BUFFER, false)?,
             setpoint: ipc.subscriber(topics::SETPOINT, MAX_BUFFER, false)?,
             command: ipc.subscriber(topics::COMMAND, MAX_BUFFER, false)?,
@@ -100,7 +104,9 @@ impl Subs {
             }
             Ok(n)
         }
-        each(&self.markers, |m, t| enc.marker(m, t))?;
+        for markers in &self.markers {
+            each(markers, |m, t| enc.marker(m, t))?;
+        }
         each(&self.obstacle, |m, t| enc.obstacle(m, t))?;
         each(&self.setpoint, |m, t| enc.setpoint(m, t))?;
         let mut robot = each(&self.command, |m, t| enc.command(m, t))?;
@@ -185,7 +191,11 @@ pub fn run(opts: &RecordOptions) -> Result<BTreeMap<String, TopicStats>> {
         .map(|p| Attachment::read(p))
         .collect::<Result<Vec<_>>>()?;
     let ipc = Ipc::new("recorder", &opts.prefix)?;
-    let mut subs = Subs::new(&ipc, opts.camera_fps > 0.0)?;
+    let cameras = opts
+        .cell
+        .as_ref()
+        .map_or(1, nodes::CellConfig::camera_count);
+    let mut subs = Subs::new(&ipc, opts.camera_fps > 0.0, cameras)?;
     let out = free_name(&opts.out);
     if out != opts.out {
         tracing::warn!(
