@@ -7,6 +7,14 @@
 #                                                # backend "franka"
 #   launch/systemd/install.sh --root DIR         # into DIR instead of / (packaging, tests)
 #   launch/systemd/install.sh --binary PATH      # another binary than target/release/hrc
+#   launch/systemd/install.sh --cameras N        # N cameras: perception's own (camera 0) and
+#                                                # hrc-camera@1 … @N-1 (/etc/hrc/cameraK.toml)
+#
+# A cell on two machines (docs/pipeline.md, "Two machines"):
+#   launch/systemd/install.sh --control-pc [--real-robot]   # the robot's PC: no perception
+#                               # here; the gateway (gateway_control.toml) brings its estimate
+#   launch/systemd/install.sh --vision-pc [--cameras N]     # the cameras' PC: perception, the
+#                               # gateway (gateway_vision.toml), the camera processes
 #
 # Configs already in /etc/hrc are kept (an engineer's edits are never overwritten). Then:
 #   sudo systemctl start hrc.target; journalctl -u 'hrc-*' -f
@@ -15,16 +23,35 @@ cd "$(dirname "$0")/../.."
 
 root=/
 real=0
+machine=one       # one: the whole cell here; control, vision: one of two machines
+cameras=1
 binary=target/release/hrc
 while [ $# -gt 0 ]; do
     case "$1" in
         --root) root="$2"; shift 2 ;;
         --real-robot) real=1; shift ;;
+        --control-pc) machine=control; shift ;;
+        --vision-pc) machine=vision; shift ;;
+        --cameras)
+            cameras="$2"; shift 2
+            case "$cameras" in
+                [1-8]) ;;
+                *) echo "install.sh: --cameras '$cameras': a count from 1 to 8" >&2; exit 2 ;;
+            esac ;;
         --binary) binary="$2"; shift 2 ;;
-        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
         *) echo "install.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
+
+if [ $machine = vision ] && [ $real = 1 ]; then
+    echo "install.sh: --vision-pc runs no robot; --real-robot is for the control PC" >&2
+    exit 2
+fi
+if [ $machine = control ] && [ "$cameras" != 1 ]; then
+    echo "install.sh: --cameras is for the machine the cameras are on (the vision PC)" >&2
+    exit 2
+fi
 
 build="cargo build --release -p launch --bin hrc"
 [ $real = 1 ] && build="$build --no-default-features --features franka"
@@ -45,11 +72,26 @@ etc="$root/etc"
 units="$etc/systemd/system"
 install -D -m 755 "$binary" "$root/usr/local/bin/hrc"
 install -d -m 755 "$units/hrc-.service.d"
-for u in launch/systemd/hrc*.service launch/systemd/hrc.target; do
-    # The real robot's control PC has no simulator: no unit for the simulated cell.
-    [ $real = 1 ] && [ "$(basename "$u")" = hrc-sim-robot.service ] && continue
-    install -m 644 "$u" "$units/"
+# The processes of this machine: every one for the whole cell; the robot's side or the
+# cameras' side of a two-machine cell. The real robot's control PC has no simulator.
+case $machine in
+    one) services="hrc-recorder hrc-perception hrc-planner hrc-robot-bridge hrc-sim-robot hrc-gateway hrc-camera@" ;;
+    control) services="hrc-recorder hrc-planner hrc-robot-bridge hrc-sim-robot hrc-gateway" ;;
+    vision) services="hrc-perception hrc-gateway hrc-camera@" ;;
+esac
+wanted=""
+for s in $services; do
+    [ $real = 1 ] && [ $s = hrc-sim-robot ] && continue
+    install -m 644 "launch/systemd/$s.service" "$units/"
+    # The target wants what always runs here; the simulator and the cameras are enabled
+    # instead, and the gateway of one machine (a spare) only by hand.
+    case $machine:$s in
+        *:hrc-sim-robot | *:hrc-camera@ | one:hrc-gateway) ;;
+        *) wanted="$wanted $s.service" ;;
+    esac
 done
+sed "s/^Wants=.*/Wants=${wanted# }/" launch/systemd/hrc.target > "$units/hrc.target"
+chmod 644 "$units/hrc.target"
 install -m 644 launch/systemd/hrc-.service.d/*.conf "$units/hrc-.service.d/"
 
 # Configs: the shipped ones where none is installed yet.
@@ -60,6 +102,18 @@ keep() { # keep SRC DST: install SRC as DST unless DST exists
 for f in launch/config/*.toml; do
     name=$(basename "$f")
     [ $real = 1 ] && [ "$name" = sim_robot.toml ] && continue
+    case $machine:$name in
+        # The vision PC: the configs of its processes only.
+        vision:perception.toml) ;;
+        vision:gateway_vision.toml) keep "$f" "$etc/hrc/gateway.toml"; continue ;;
+        one:camera.toml | vision:camera.toml)
+            for k in $(seq 1 $((cameras - 1))); do keep "$f" "$etc/hrc/camera$k.toml"; done
+            continue ;;
+        vision:*) continue ;;
+        # Each machine's gateway: its side's forwards as gateway.toml.
+        control:gateway_control.toml) keep "$f" "$etc/hrc/gateway.toml"; continue ;;
+        control:gateway_vision.toml) continue ;;
+    esac
     if [ $real = 1 ] && [ "$name" = robot_bridge.toml ]; then
         if [ ! -e "$etc/hrc/$name" ]; then
             sed 's/^backend = "sim"/backend = "franka"/' "$f" > "$etc/hrc/$name"
@@ -75,7 +129,7 @@ done
 # cell, no simulated person in it (measure and edit yours: task, camera, tool, workspace). The
 # simulated cell's: the demo scenario, and its cell as the processes' cell file (after editing
 # the scenario's cell tables, write it again: hrc cell --scenario /etc/hrc/scenario.toml).
-if [ $real = 1 ]; then
+if [ $real = 1 ] || [ $machine = vision ]; then
     keep launch/cells/bench.toml "$etc/hrc/cell.toml"
 else
     keep launch/scenarios/demo.toml "$etc/hrc/scenario.toml"
@@ -109,7 +163,11 @@ fi
 # Enable: the target, and the simulated cell only for the simulated cell.
 systemctl --root="$root" enable hrc.target >/dev/null 2>&1 ||
     systemctl --root="$root" enable hrc.target
-if [ $real = 1 ]; then
+for k in $(seq 1 $((cameras - 1))); do
+    systemctl --root="$root" enable "hrc-camera@$k.service" >/dev/null 2>&1 ||
+        systemctl --root="$root" enable "hrc-camera@$k.service"
+done
+if [ $real = 1 ] || [ $machine = vision ]; then
     if [ -e "$units/hrc-sim-robot.service" ]; then
         systemctl --root="$root" disable hrc-sim-robot.service >/dev/null 2>&1 || true
     fi
@@ -117,6 +175,10 @@ else
     systemctl --root="$root" enable hrc-sim-robot.service >/dev/null 2>&1 ||
         systemctl --root="$root" enable hrc-sim-robot.service
 fi
+case $machine in
+    control) echo "two machines: set the vision PC's address in $etc/hrc/gateway.toml ([zenoh] connect or listen)" ;;
+    vision) echo "two machines: copy the control PC's /etc/hrc/cell.toml to $etc/hrc/cell.toml and set its address in $etc/hrc/gateway.toml" ;;
+esac
 if [ "$root" = / ]; then
     systemd-tmpfiles --create /etc/tmpfiles.d/hrc.conf
     systemctl daemon-reload

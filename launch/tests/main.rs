@@ -10,3 +10,4 @@ mod rendered_camera;
 mod sim;
 mod systemd;
 mod tune;
+mod two_machines;

@@ -11,7 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const SERVICES: [&str; 5] = [
+const SERVICES: [&str; 7] = [
+    "hrc-camera@1.service",
+    "hrc-gateway.service",
     "hrc-perception.service",
     "hrc-planner.service",
     "hrc-recorder.service",
@@ -49,20 +51,48 @@ fn analyze() -> Option<()> {
     found.then_some(())
 }
 
+/// `systemctl` is here (install.sh enables its units with it); skipped where it is not, unless
+/// `HRC_REQUIRE_SYSTEMD_ANALYZE` asks for it.
+fn systemctl() -> Option<()> {
+    let found = Command::new("systemctl").arg("--version").output().is_ok();
+    if !found {
+        assert!(
+            std::env::var_os("HRC_REQUIRE_SYSTEMD_ANALYZE").is_none(),
+            "systemctl is required (apt install systemd)"
+        );
+        eprintln!("systemctl not found: skipped");
+    }
+    found.then_some(())
+}
+
 /// `install.sh --root ROOT ARGS…`; its output.
 fn install(root: &Path, args: &[&str], binary: &Path) -> String {
-    let out = Command::new(repo().join("launch/systemd/install.sh"))
+    let out = install_output(root, args, binary);
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "install.sh failed: {text}");
+    text
+}
+
+/// `install.sh --root ROOT --binary BINARY ARGS…` as it ran, refused or not.
+fn install_output(root: &Path, args: &[&str], binary: &Path) -> std::process::Output {
+    Command::new(repo().join("launch/systemd/install.sh"))
         .arg("--root")
         .arg(root)
         .arg("--binary")
         .arg(binary)
         .args(args)
         .output()
-        .unwrap();
-    let text =
-        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "install.sh failed: {text}");
-    text
+        .unwrap()
+}
+
+/// A stand-in in `dir` for an hrc built with the franka backend (the install checks for it).
+fn fake_franka_binary(dir: &Path) -> PathBuf {
+    let bin = dir.join("hrc-franka");
+    std::fs::write(&bin, "#!/bin/sh\necho 'hrc 0.1.0 (features: franka)'\n").unwrap();
+    let st = Command::new("chmod").arg("755").arg(&bin).status().unwrap();
+    assert!(st.success());
+    bin
 }
 
 fn units(root: &Path) -> PathBuf {
@@ -152,16 +182,11 @@ fn wants(root: &Path) -> Vec<String> {
 
 #[test]
 fn the_real_robot_install_keeps_the_simulator_from_starting_and_configs_are_kept() {
-    if Command::new("systemctl").arg("--version").output().is_err() {
-        assert!(std::env::var_os("HRC_REQUIRE_SYSTEMD_ANALYZE").is_none());
+    if systemctl().is_none() {
         return;
     }
     let dir = scratch("install");
-    // A stand-in for an hrc built with the franka backend (the install checks for it).
-    let bin = dir.join("hrc-franka");
-    std::fs::write(&bin, "#!/bin/sh\necho 'hrc 0.1.0 (features: franka)'\n").unwrap();
-    let st = Command::new("chmod").arg("755").arg(&bin).status().unwrap();
-    assert!(st.success());
+    let bin = fake_franka_binary(&dir);
 
     let sim = dir.join("sim");
     install(&sim, &[], Path::new(env!("CARGO_BIN_EXE_hrc")));
@@ -231,20 +256,129 @@ fn the_real_robot_install_keeps_the_simulator_from_starting_and_configs_are_kept
     assert!(said.contains("kept"), "{said}");
 
     // Without the franka backend the real-robot install refuses, naming the build.
-    let out = Command::new(repo().join("launch/systemd/install.sh"))
-        .arg("--root")
-        .arg(dir.join("refused"))
-        .arg("--binary")
-        .arg(env!("CARGO_BIN_EXE_hrc"))
-        .arg("--real-robot")
-        .output()
-        .unwrap();
+    let out = install_output(
+        &dir.join("refused"),
+        &["--real-robot"],
+        Path::new(env!("CARGO_BIN_EXE_hrc")),
+    );
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--features franka"));
     assert!(
         !dir.join("refused/usr/local/bin/hrc").exists(),
         "nothing half-installed"
     );
+}
+
+/// The `Wants=` of an installed `hrc.target`, sorted.
+fn target_wants(root: &Path) -> Vec<String> {
+    let target = std::fs::read_to_string(units(root).join("hrc.target")).unwrap();
+    let line = target.lines().find(|l| l.starts_with("Wants=")).unwrap();
+    let mut w: Vec<String> = line["Wants=".len()..]
+        .split_whitespace()
+        .map(String::from)
+        .collect();
+    w.sort();
+    w
+}
+
+#[test]
+fn a_two_machine_install_puts_perception_and_the_cameras_on_one_pc_and_the_robot_on_the_other() {
+    if systemctl().is_none() {
+        return;
+    }
+    let dir = scratch("two_pc");
+    let hrc = Path::new(env!("CARGO_BIN_EXE_hrc"));
+    let shipped = |name: &str| std::fs::read_to_string(repo().join("launch/config").join(name));
+
+    // The vision PC: perception, its gateway and a camera process per extra camera; no robot,
+    // no planner, no recorder, no simulator.
+    let vision = dir.join("vision");
+    let said = install(&vision, &["--vision-pc", "--cameras", "3"], hrc);
+    assert!(said.contains("cell.toml"), "tells to copy the cell: {said}");
+    assert_eq!(
+        target_wants(&vision),
+        ["hrc-gateway.service", "hrc-perception.service"]
+    );
+    let mut enabled = wants(&vision);
+    enabled.sort();
+    assert_eq!(enabled, ["hrc-camera@1.service", "hrc-camera@2.service"]);
+    for unit in [
+        "hrc-planner.service",
+        "hrc-robot-bridge.service",
+        "hrc-recorder.service",
+        "hrc-sim-robot.service",
+    ] {
+        assert!(
+            !units(&vision).join(unit).exists(),
+            "{unit} on the vision PC"
+        );
+    }
+    let etc = vision.join("etc/hrc");
+    assert_eq!(
+        std::fs::read_to_string(etc.join("gateway.toml")).unwrap(),
+        shipped("gateway_vision.toml").unwrap()
+    );
+    for k in [1, 2] {
+        assert_eq!(
+            std::fs::read_to_string(etc.join(format!("camera{k}.toml"))).unwrap(),
+            shipped("camera.toml").unwrap()
+        );
+    }
+    assert!(!etc.join("camera3.toml").exists() && !etc.join("planner.toml").exists());
+    // The camera unit runs camera %i with its own config.
+    let cam = std::fs::read_to_string(units(&vision).join("hrc-camera@.service")).unwrap();
+    assert!(
+        cam.contains("node camera --camera %i") && cam.contains("/etc/hrc/camera%i.toml"),
+        "{cam}"
+    );
+
+    // The control PC: the robot's processes and the gateway, no perception of its own (a
+    // second publisher of the estimate).
+    let bin = fake_franka_binary(&dir);
+    let control = dir.join("control");
+    install(&control, &["--control-pc", "--real-robot"], &bin);
+    assert_eq!(
+        target_wants(&control),
+        [
+            "hrc-gateway.service",
+            "hrc-planner.service",
+            "hrc-recorder.service",
+            "hrc-robot-bridge.service"
+        ]
+    );
+    assert!(wants(&control).is_empty(), "{:?}", wants(&control));
+    assert!(!units(&control).join("hrc-perception.service").exists());
+    assert_eq!(
+        std::fs::read_to_string(control.join("etc/hrc/gateway.toml")).unwrap(),
+        shipped("gateway_control.toml").unwrap()
+    );
+
+    // The one-machine install is as before: every process, the gateway only installed.
+    let one = dir.join("one");
+    install(&one, &[], hrc);
+    assert_eq!(
+        target_wants(&one),
+        [
+            "hrc-perception.service",
+            "hrc-planner.service",
+            "hrc-recorder.service",
+            "hrc-robot-bridge.service"
+        ]
+    );
+
+    // Refused, with nothing installed: a robot on the vision PC, cameras on the control PC, a
+    // camera count out of range.
+    for args in [
+        &["--vision-pc", "--real-robot"][..],
+        &["--control-pc", "--cameras", "2"],
+        &["--vision-pc", "--cameras", "9"],
+    ] {
+        let root = dir.join("refused");
+        let out = install_output(&root, args, hrc);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(!String::from_utf8_lossy(&out.stderr).is_empty(), "{args:?}");
+        assert!(!root.exists(), "{args:?}: nothing half-installed");
+    }
 }
 
 #[test]

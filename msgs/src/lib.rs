@@ -13,10 +13,12 @@ pub mod clock;
 pub mod frames;
 pub mod health;
 pub mod ipc;
+pub mod net;
 pub mod rt;
 pub mod topics;
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Index of a stage in [`Header::stamps_ns`].
 #[repr(usize)]
@@ -57,7 +59,19 @@ pub const STAGE_NAMES: [&str; STAGES] = [
 
 /// Common header: sequence number and per-stage monotonic stamps (0 = not passed).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("hrc::Header/v1")]
 pub struct Header {
     /// Sequence number of this publisher, from 0, +1 per sample.
@@ -104,7 +118,18 @@ impl Header {
 
 /// One marker observation from a camera: position in the camera frame.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("hrc::MarkerObservation/v2")]
 pub struct MarkerObservation {
     /// Header; `Stage::Capture` is the exposure time.
@@ -138,7 +163,18 @@ pub const MAX_BODY_CAPSULES: usize = 12;
 /// One capsule of the person (`docs/design.md` §11): the segment `a`–`b` with a radius, the
 /// body part it encloses and its velocity.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("hrc::BodyCapsule/v1")]
 pub struct BodyCapsule {
     /// One end (m, base frame).
@@ -159,7 +195,9 @@ pub struct BodyCapsule {
 /// One body point's track in an estimate (`docs/design.md` §11): the marker worn there and its
 /// filter's estimate, at the estimate's time and its horizons.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[type_name("hrc::BodyPoint/v2")]
 pub struct BodyPoint {
     /// Mean (m, base frame).
@@ -212,7 +250,18 @@ impl Default for BodyPoint {
 /// with multistep predictions, every marked body point, and the person's capsules (measured,
 /// or inferred around what is seen).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("hrc::ObstacleEstimate/v4")]
 pub struct ObstacleEstimate {
     /// Header (inherits the observation's stamps when an observation caused it).
@@ -375,7 +424,18 @@ pub mod bridge_mode {
 /// The measured robot state: from a robot to the bridge (feedback) and from the bridge to
 /// everyone (with the bridge's cycle timing).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("hrc::RobotState/v1")]
 pub struct RobotState {
     /// Header (the bridge's state inherits the command's stamps).

@@ -19,6 +19,19 @@ pub enum NodeKind {
         #[command(flatten)]
         args: sim_robot::processes::SimArgs,
     },
+    /// One camera: its frames (the simulated cell's rendered ones, a frame directory, a V4L2
+    /// device) to marker detections on its own topic, with the frames' capture stamps.
+    Camera {
+        #[command(flatten)]
+        common: Common,
+        /// Which camera of the cell (0: `[camera]`; 1, 2, …: `[perception] cameras` and
+        /// `[[cameras]]`).
+        #[arg(long, default_value_t = 0)]
+        camera: usize,
+        /// Where frames come from, replacing the config file's `input` (frames, directory, v4l).
+        #[arg(long, value_enum)]
+        input: Option<Input>,
+    },
     /// Marker observations (or camera frames) to obstacle estimates.
     Perception {
         #[command(flatten)]
@@ -26,6 +39,12 @@ pub enum NodeKind {
         /// Where observations come from, replacing the config file's `input`.
         #[arg(long, value_enum)]
         input: Option<Input>,
+    },
+    /// The Zenoh gateway: chosen topics to and from another machine (its `--config` names
+    /// them; `launch/config/gateway_control.toml`, `gateway_vision.toml`).
+    Gateway {
+        #[command(flatten)]
+        common: Common,
     },
     /// Obstacle estimates and robot state to setpoints.
     Planner {
@@ -59,32 +78,60 @@ pub enum NodeKind {
 }
 
 impl NodeKind {
-    /// Its role and prefix.
-    fn role(&self) -> (Role, &str) {
-        match self {
+    /// Its process name (the lock's and the log's: a camera's is `cameraK`) and prefix.
+    fn role(&self) -> (String, &str) {
+        let (role, prefix) = match self {
             #[cfg(feature = "sim")]
             NodeKind::SimRobot { args } => (Role::SimRobot, &args.prefix),
+            NodeKind::Camera { common, camera, .. } => {
+                return (nodes::camera::process_name(*camera), &common.prefix);
+            }
             NodeKind::Perception { common, .. } => (Role::Perception, &common.prefix),
             NodeKind::Planner { common } => (Role::Planner, &common.prefix),
+            NodeKind::Gateway { common } => (Role::Gateway, &common.prefix),
             NodeKind::RobotBridge { common, .. } => (Role::RobotBridge, &common.prefix),
             #[cfg(all(feature = "sim", feature = "franka"))]
             NodeKind::FakePanda { args, .. } => (Role::FakePanda, &args.prefix),
-        }
+        };
+        (role.name().to_string(), prefix)
     }
 }
 
 /// Run the process until it ends or a termination signal arrives.
 pub fn run(which: NodeKind) -> Result<()> {
     // One live process per role and prefix (`nodes::ownership`), held until this one ends.
-    let (role, prefix) = which.role();
-    let _role = nodes::ownership::claim(prefix, role.name())?;
+    let (name, prefix) = which.role();
+    if let NodeKind::Camera { camera, .. } = &which {
+        anyhow::ensure!(
+            *camera < msgs::topics::MAX_CAMERAS,
+            "--camera {camera}: a cell has at most {} cameras (0 to {})",
+            msgs::topics::MAX_CAMERAS,
+            msgs::topics::MAX_CAMERAS - 1
+        );
+    }
+    let _role = nodes::ownership::claim(prefix, &name)?;
     nodes::common::follow_supervisor()?;
-    crate::logfwd::start(role.name(), prefix);
+    crate::logfwd::start(&name, prefix);
     match which {
         #[cfg(feature = "sim")]
         NodeKind::SimRobot { args } => sim_robot::processes::cell::run(&args),
+        NodeKind::Camera {
+            common,
+            camera,
+            input,
+        } => nodes::camera::run(&common, camera, input),
         NodeKind::Perception { common, input } => nodes::perception::run(&common, input),
         NodeKind::Planner { common } => nodes::planner::run(&common),
+        NodeKind::Gateway { common } => {
+            let path = common.config.as_deref().ok_or_else(|| {
+                anyhow::anyhow!("the gateway needs --config (its topics and peers)")
+            })?;
+            let text = nodes::cell::read_config_text(path)?;
+            let cfg = gateway::GatewayConfig::parse(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            gateway::node::run(&cfg, &common.prefix, stop).map(|_| ())
+        }
         NodeKind::RobotBridge { common, backend } => {
             #[cfg(feature = "sim")]
             let internal: Option<&nodes::robot_bridge::InternalSim> =

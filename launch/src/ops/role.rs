@@ -10,8 +10,12 @@ use serde::{Deserialize, Serialize};
 pub enum Role {
     /// The simulated cell (`hrc node sim_robot`, the simulator).
     SimRobot,
+    /// One camera's detector (`hrc node camera --camera K`; launched as `cameraK`).
+    Camera,
     /// Perception (`hrc node perception`).
     Perception,
+    /// The Zenoh gateway to another machine (`hrc node gateway`).
+    Gateway,
     /// The planner (`hrc node planner`).
     Planner,
     /// The 1 kHz bridge (`hrc node robot_bridge`).
@@ -26,9 +30,11 @@ pub enum Role {
 
 impl Role {
     /// The processes a launch file may start, by name.
-    pub const LAUNCHABLE: [Role; 4] = [
+    pub const LAUNCHABLE: [Role; 6] = [
         Role::SimRobot,
+        Role::Camera,
         Role::Perception,
+        Role::Gateway,
         Role::Planner,
         Role::RobotBridge,
     ];
@@ -36,10 +42,14 @@ impl Role {
     /// The order `hrc up` stops the launch file's processes in, the recorder after them: the
     /// planner first (the bridge's watchdog then stops the robot on its own), then perception,
     /// the bridge (which brings the robot to rest before it exits), and the simulated cell last,
-    /// so that the robot it simulates is at rest when it stops.
-    pub const SHUTDOWN_ORDER: [Role; 4] = [
+    /// so that the robot it simulates is at rest when it stops. The cameras go before
+    /// perception, which then sees its estimate age as the robot would; the gateway after
+    /// them (the other machine's samples end as its own would).
+    pub const SHUTDOWN_ORDER: [Role; 6] = [
         Role::Planner,
+        Role::Camera,
         Role::Perception,
+        Role::Gateway,
         Role::RobotBridge,
         Role::SimRobot,
     ];
@@ -48,7 +58,9 @@ impl Role {
     pub fn name(self) -> &'static str {
         match self {
             Role::SimRobot => "sim_robot",
+            Role::Camera => "camera",
             Role::Perception => "perception",
+            Role::Gateway => "gateway",
             Role::Planner => "planner",
             Role::RobotBridge => "robot_bridge",
             Role::FakePanda => "fake_panda",
@@ -57,9 +69,22 @@ impl Role {
         }
     }
 
-    /// The launchable role of that name.
+    /// The launchable role of that name (`camera0` … `camera7` for the cameras).
     pub fn launchable(name: &str) -> Option<Role> {
-        Self::LAUNCHABLE.into_iter().find(|r| r.name() == name)
+        if Self::camera_index(name).is_some() {
+            return Some(Role::Camera);
+        }
+        Self::LAUNCHABLE
+            .into_iter()
+            .find(|r| *r != Role::Camera && r.name() == name)
+    }
+
+    /// The camera a launch file's `cameraK` names (K below `msgs::topics::MAX_CAMERAS`,
+    /// without leading zeros).
+    pub fn camera_index(name: &str) -> Option<usize> {
+        let k = name.strip_prefix("camera")?;
+        let n: usize = k.parse().ok()?;
+        (n.to_string() == k && n < msgs::topics::MAX_CAMERAS).then_some(n)
     }
 
     /// Whether the role runs on the simulator (not on a control PC without it).
@@ -79,9 +104,14 @@ mod tests {
         let mut all = Role::LAUNCHABLE.to_vec();
         all.sort();
         assert_eq!(order, all);
-        for r in Role::LAUNCHABLE {
+        for r in Role::LAUNCHABLE.into_iter().filter(|r| *r != Role::Camera) {
             assert_eq!(Role::launchable(r.name()), Some(r));
         }
         assert_eq!(Role::launchable("planer"), None);
+        assert_eq!(Role::launchable("camera1"), Some(Role::Camera));
+        assert_eq!(Role::camera_index("camera7"), Some(7));
+        for bad in ["camera", "camera8", "camera01", "camera-1", "cameraX"] {
+            assert_eq!(Role::launchable(bad), None, "{bad}");
+        }
     }
 }
