@@ -16,8 +16,8 @@ pub enum Direction {
 /// The payload types a gateway forwards.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
-    /// A camera's detections (`camera/markers`, `camera/<k>/markers`).
-    Markers,
+    /// Camera `k`'s detections (`camera/markers`, `camera/<k>/markers`).
+    Markers(usize),
     /// Perception's estimates (`perception/obstacle`).
     Obstacle,
     /// The robot's state (`robot/state`, for a viewer on the other machine).
@@ -38,8 +38,11 @@ impl Forward {
     /// The topic's payload type and its `msgs::topics` entry name.
     pub fn kind(&self) -> Option<(Kind, &'static str)> {
         use msgs::topics;
-        if let Some(t) = topics::CAMERA_MARKERS.iter().find(|t| t.name == self.topic) {
-            return Some((Kind::Markers, t.name));
+        if let Some(k) = topics::CAMERA_MARKERS
+            .iter()
+            .position(|t| t.name == self.topic)
+        {
+            return Some((Kind::Markers(k), topics::CAMERA_MARKERS[k].name));
         }
         match self.topic.as_str() {
             t if t == topics::OBSTACLE.name => Some((Kind::Obstacle, topics::OBSTACLE.name)),

@@ -35,7 +35,7 @@ pub struct Report {
     /// Samples from Zenoh refused, by reason.
     pub refused: Refusals,
     /// The network hop of delivered samples (µs: arrival here minus the sender's send time on
-    /// this clock): p50, p99, max, count.
+    /// this clock): p50, p99, max.
     pub hop_us: [f64; 3],
     /// Delivered samples in `hop_us`.
     pub hop_n: u64,
@@ -114,7 +114,6 @@ fn new_id() -> u64 {
 /// made by the outgoing thread: iceoryx2's ports stay on the thread that made them).
 struct Outgoing {
     kind: Kind,
-    topic: &'static str,
     publisher: zenoh::pubsub::Publisher<'static>,
     seq: u64,
 }
@@ -133,7 +132,7 @@ enum Outlet {
 
 fn type_name_of(kind: Kind) -> &'static str {
     match kind {
-        Kind::Markers => msgs::net::type_name::<MarkerObservation>(),
+        Kind::Markers(_) => msgs::net::type_name::<MarkerObservation>(),
         Kind::Obstacle => msgs::net::type_name::<ObstacleEstimate>(),
         Kind::State => msgs::net::type_name::<RobotState>(),
     }
@@ -186,15 +185,10 @@ fn forward_out(
     let ipc = Ipc::new("gateway_out", &prefix)?;
     let mut subs = Vec::new();
     for o in &out {
-        let topic = |t: &'static str| {
-            topics::CAMERA_MARKERS
-                .iter()
-                .copied()
-                .find(|m| m.name == t)
-                .expect("a camera topic")
-        };
         subs.push(match o.kind {
-            Kind::Markers => OutSub::Markers(ipc.subscriber(topic(o.topic), 64, true)?),
+            Kind::Markers(k) => {
+                OutSub::Markers(ipc.subscriber(topics::CAMERA_MARKERS[k], 64, true)?)
+            }
             Kind::Obstacle => OutSub::Obstacle(ipc.subscriber(topics::OBSTACLE, 64, true)?),
             Kind::State => OutSub::State(ipc.subscriber(topics::STATE, 64, false)?),
         });
@@ -440,7 +434,6 @@ pub fn run(cfg: &GatewayConfig, prefix: &str, stop: Arc<AtomicBool>) -> Result<R
                     .map_err(|e| anyhow!("publisher {key}: {e}"))?;
                 outgoing.push(Outgoing {
                     kind,
-                    topic: name,
                     publisher,
                     seq: 0,
                 });
@@ -448,15 +441,7 @@ pub fn run(cfg: &GatewayConfig, prefix: &str, stop: Arc<AtomicBool>) -> Result<R
             Direction::FromZenoh => {
                 let idx = inlets.outlets.len();
                 inlets.outlets.push(match kind {
-                    Kind::Markers => Outlet::Markers(
-                        ipc.publisher(
-                            topics::CAMERA_MARKERS
-                                .iter()
-                                .copied()
-                                .find(|t| t.name == name)
-                                .expect("a camera topic"),
-                        )?,
-                    ),
+                    Kind::Markers(k) => Outlet::Markers(ipc.publisher(topics::CAMERA_MARKERS[k])?),
                     Kind::Obstacle => Outlet::Obstacle(ipc.publisher(topics::OBSTACLE)?),
                     Kind::State => Outlet::State(ipc.publisher(topics::STATE)?),
                 });

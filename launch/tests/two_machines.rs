@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 use launch::ops::recording::reader::Recording;
 use serde_json::Value;
 
+use crate::common::free_port;
+
 fn hrc() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_hrc"));
     c.env("NO_COLOR", "1");
@@ -187,14 +189,6 @@ fn stop(mut c: Child) -> String {
     }
     let o = c.wait_with_output().unwrap();
     String::from_utf8_lossy(&o.stderr).to_string()
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 #[test]

@@ -165,7 +165,7 @@ pub fn calibrate(
         .iter()
         .map(|x| *x.rotation.to_rotation_matrix().matrix())
         .sum();
-    let r0 = nearest_rotation(&rsum);
+    let r0 = Rotation3::from_matrix_unchecked(crate::pose::nearest_rotation(&rsum));
     let t0 = singles
         .iter()
         .map(|x| x.translation.vector)
@@ -210,16 +210,6 @@ pub fn calibrate(
         spread_rms_deg: rms(&dr),
         spread_max_deg: max(&dr),
     })
-}
-
-fn nearest_rotation(m: &Matrix3<f64>) -> Rotation3<f64> {
-    let svd = m.svd(true, true);
-    let (u, vt) = (svd.u.expect("u"), svd.v_t.expect("v_t"));
-    let mut d = Matrix3::identity();
-    if (u * vt).determinant() < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    Rotation3::from_matrix_unchecked(u * d * vt)
 }
 
 /// The joint adjustment: parameters `x` (6) then every board pose (6 each); each view's

@@ -199,8 +199,9 @@ fn homography(model: &[Vector2<f64>], img: &[Vector2<f64>]) -> Result<Matrix3<f6
     Ok(ti_inv * hn * tm)
 }
 
-/// Project a 3×3 matrix onto the nearest rotation.
-fn nearest_rotation(m: &Matrix3<f64>) -> Matrix3<f64> {
+/// Project a 3×3 matrix onto the nearest rotation (the extrinsic calibration's mean of the
+/// single views' rotations, too).
+pub(crate) fn nearest_rotation(m: &Matrix3<f64>) -> Matrix3<f64> {
     let svd = m.svd(true, true);
     let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
     let mut r = u * vt;

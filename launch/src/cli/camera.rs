@@ -64,14 +64,9 @@ pub enum CameraCmd {
         /// The camera calibrated (its intrinsics: the cell's `[[cameras]]`).
         #[arg(long, default_value_t = 1)]
         camera: usize,
-        /// Cell file: camera 0's pose and every camera's intrinsics (the built-in bench cell
-        /// without it).
-        #[arg(long, conflicts_with = "scenario")]
-        cell: Option<PathBuf>,
-        /// Or a scenario: its cell.
-        #[cfg(feature = "sim")]
-        #[arg(long)]
-        scenario: Option<PathBuf>,
+        /// Camera 0's pose and every camera's intrinsics.
+        #[command(flatten)]
+        cell: CellChoice,
         /// Largest difference of two paired frames' stamps (s, or with a unit: 5ms); the board
         /// stands still meanwhile.
         #[arg(long, default_value = "5ms", value_parser = super::parse_secs)]
@@ -92,18 +87,36 @@ pub enum CameraCmd {
         /// Perception process config (its [camera] table: the recorded frames' rate).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Cell file whose [camera] table holds the calibration and the marker (the built-in
-        /// bench cell without it).
-        #[arg(long, conflicts_with = "scenario")]
-        cell: Option<PathBuf>,
-        /// Or a scenario: its cell's [camera].
-        #[cfg(feature = "sim")]
-        #[arg(long)]
-        scenario: Option<PathBuf>,
+        /// The cell whose [camera] table holds the calibration and the marker.
+        #[command(flatten)]
+        cell: CellChoice,
         /// Print the summary as JSON on standard output instead of the CSV rows.
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Which cell: `--cell FILE` (the built-in bench cell without it) or, in builds with the
+/// simulator, `--scenario FILE` (its cell).
+#[derive(Debug, clap::Args)]
+pub struct CellChoice {
+    /// Cell file (the built-in bench cell without it).
+    #[arg(long)]
+    cell: Option<PathBuf>,
+    /// Or a scenario file: its cell.
+    #[cfg(feature = "sim")]
+    #[arg(long, conflicts_with = "cell")]
+    scenario: Option<PathBuf>,
+}
+
+impl CellChoice {
+    fn load(&self) -> Result<nodes::CellConfig> {
+        #[cfg(feature = "sim")]
+        if let Some(s) = &self.scenario {
+            return Ok(sim_robot::scenario::load_scenario(Some(s))?.0.cell);
+        }
+        nodes::CellConfig::load(self.cell.as_deref())
+    }
 }
 
 /// Run the tool.
@@ -138,19 +151,11 @@ pub fn run(what: CameraCmd) -> Result<()> {
             board,
             camera,
             cell,
-            #[cfg(feature = "sim")]
-            scenario,
             max_skew,
             truth,
             json,
         } => {
-            #[cfg(feature = "sim")]
-            let cell = match scenario {
-                Some(s) => sim_robot::scenario::load_scenario(Some(&s))?.0.cell,
-                None => nodes::CellConfig::load(cell.as_deref())?,
-            };
-            #[cfg(not(feature = "sim"))]
-            let cell = nodes::CellConfig::load(cell.as_deref())?;
+            let cell = cell.load()?;
             let board = calibrate::load_board(&board)?;
             let r =
                 calibrate::calibrate_extrinsics(&cell, camera, &board, &dir0, &dir_k, max_skew)?;
@@ -206,17 +211,9 @@ pub fn run(what: CameraCmd) -> Result<()> {
             dir,
             config,
             cell,
-            #[cfg(feature = "sim")]
-            scenario,
             json,
         } => {
-            #[cfg(feature = "sim")]
-            let cell = match scenario {
-                Some(s) => sim_robot::scenario::load_scenario(Some(&s))?.0.cell,
-                None => nodes::CellConfig::load(cell.as_deref())?,
-            };
-            #[cfg(not(feature = "sim"))]
-            let cell = nodes::CellConfig::load(cell.as_deref())?;
+            let cell = cell.load()?;
             let cfg: nodes::perception::PerceptionNodeConfig =
                 nodes::load_config(config.as_deref())?;
             if json {
