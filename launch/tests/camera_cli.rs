@@ -272,6 +272,12 @@ fn a_second_camera_is_calibrated_from_rendered_board_frames_to_its_true_pose() {
     for k in 0..3 {
         assert!((f(&t[k]) - want[k]).abs() < 0.005, "{r:#}");
     }
+    // Its rotation as the cell reads `rpy_rad` (the entry printed for `[perception] cameras`):
+    // the true one, looking straight down.
+    let rpy = &r["extrinsics"]["rpy_rad"];
+    let got = nalgebra::UnitQuaternion::from_euler_angles(f(&rpy[0]), f(&rpy[1]), f(&rpy[2]));
+    let truth = nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    assert!(got.angle_to(&truth).to_degrees() < 0.2, "{r:#}");
 
     // A focal length of camera 1 5 % off shows in the residuals: mostly taken up by the
     // board's depth in camera 1, so the single views disagree (and the pixels less so).
